@@ -1,0 +1,32 @@
+// Checkerboard target model: inner-corner grid in the board frame K (docs/conventions.md):
+// origin at the first inner corner, x along the columns, y along the rows, z into the board.
+#pragma once
+
+#include <Eigen/Core>
+#include <string>
+#include <vector>
+
+namespace dualspec {
+
+struct CheckerboardSpec {
+  int cols = 0;              ///< inner corners along x
+  int rows = 0;              ///< inner corners along y
+  double square_size = 0.0;  ///< m
+
+  int NumCorners() const { return cols * rows; }
+  /// Corner index of (col, row), row-major as detectors report them.
+  int Index(int col, int row) const { return row * cols + col; }
+  /// Position of corner (col, row) in K.
+  Eigen::Vector3d CornerInBoard(int col, int row) const {
+    return Eigen::Vector3d(col * square_size, row * square_size, 0.0);
+  }
+  /// All corners in K, row-major.
+  std::vector<Eigen::Vector3d> CornersInBoard() const;
+  /// An even number of inner corners along both axes makes the pattern look the same after a
+  /// 180 degree turn, so a detector cannot tell which corner is the first one.
+  bool IsSymmetricUnder180() const { return cols % 2 == 0 && rows % 2 == 0; }
+  /// Empty when valid, else what is wrong (for error messages).
+  std::string Validate() const;
+};
+
+}  // namespace dualspec

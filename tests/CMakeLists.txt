@@ -1,0 +1,29 @@
+include(GoogleTest)
+find_package(GTest REQUIRED)
+
+# Each tests/<folder>/<name>_test.cc is its own executable dualspec_<name>_test, so that one
+# broken test file does not stop the others from building; ctest labels them by folder.
+function(dualspec_test_folder folder)
+  cmake_parse_arguments(ARG "" "" "DEPS" ${ARGN})
+  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${folder}/*_test.cc)
+  foreach(source ${sources})
+    get_filename_component(name ${source} NAME_WE)
+    set(target dualspec_${name})
+    add_executable(${target} ${source})
+    target_include_directories(${target} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+    target_compile_definitions(${target} PRIVATE
+      DUALSPEC_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+      DUALSPEC_BINARY_DIR="${PROJECT_BINARY_DIR}")
+    target_link_libraries(${target} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gtest_main)
+    gtest_discover_tests(${target} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS ${folder})
+  endforeach()
+endfunction()
+
+dualspec_test_folder(models DEPS dualspec::models dualspec::sim Ceres::ceres ${OpenCV_LIBS})
+dualspec_test_folder(io DEPS dualspec::io dualspec::sim)
+dualspec_test_folder(sim DEPS dualspec::sim)
+dualspec_test_folder(apps DEPS dualspec::io)
+
+if(DUALSPEC_BUILD_BENCHMARKS)
+  add_subdirectory(bench)
+endif()
