@@ -26,9 +26,9 @@ struct CameraIntrinsics {
 
 /// N cameras; cam0 is the visible camera and the rig's reference frame C0.
 struct CameraRig {
-  std::vector<std::string> names;        ///< "cam0", "cam1", ...
+  std::vector<std::string> names;  ///< "cam0", "cam1", ...
   std::vector<CameraIntrinsics> cameras;
-  std::vector<SE3d> T_Ci_C0;             ///< T_Ci_C0[0] is the identity
+  std::vector<SE3d> T_Ci_C0;  ///< T_Ci_C0[0] is the identity
 };
 
 }  // namespace dualspec
