@@ -1,0 +1,447 @@
+#include "estimation/io/asl_dataset.h"
+
+#include <glog/logging.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+#include "estimation/io/csv.h"
+#include "estimation/io/csv_geometry.h"
+#include "estimation/io/error.h"
+#include "estimation/io/numbers.h"
+#include "estimation/io/yaml_util.h"
+
+namespace dualspec::io {
+namespace {
+
+// Header lines exactly as in the spec; the column names for messages are cut from them, so that
+// the layout is written down once.
+constexpr char kImuHeader[] =
+    "#timestamp [ns],w_RS_S_x,w_RS_S_y,w_RS_S_z [rad s^-1],a_RS_S_x,a_RS_S_y,a_RS_S_z [m s^-2]";
+constexpr char kVoHeader[] = "#timestamp [ns],p_TC_x,p_TC_y,p_TC_z [m],q_TC_w,q_TC_x,q_TC_y,q_TC_z";
+constexpr char kGroundTruthHeader[] =
+    "#timestamp,p_x,p_y,p_z,q_w,q_x,q_y,q_z,v_x,v_y,v_z,bw_x,bw_y,bw_z,ba_x,ba_y,ba_z";
+constexpr char kImageHeader[] = "#timestamp [ns],filename";
+
+constexpr char kGroundTruthFolder[] = "state_groundtruth_estimate0";
+
+std::vector<std::string> ColumnNames(const char* header) {
+  std::vector<std::string> names;
+  std::string name;
+  for (const char* c = header + 1; *c; ++c) {
+    if (*c == ',') {
+      names.push_back(name);
+      name.clear();
+    } else {
+      name += *c;
+    }
+  }
+  names.push_back(name);
+  return names;
+}
+
+CsvReader OpenTable(const std::filesystem::path& file, const char* header) {
+  return CsvReader(file, ColumnNames(header), std::string("'") + (header + 1) + "'");
+}
+
+std::filesystem::path StreamFile(const std::filesystem::path& dir, const std::string& stream) {
+  return dir / stream / "data.csv";
+}
+
+std::string CameraKey(int camera) { return "cam" + std::to_string(camera); }
+std::string VoKey(int camera) { return "vo" + std::to_string(camera); }
+
+// ---- sensors.yaml -------------------------------------------------------------------------
+
+double NonNegative(const YamlNode& node) {
+  const double value = node.AsDouble();
+  if (value < 0.0)
+    node.Fail("must not be negative (got " + FormatDouble(value) + ")",
+              "write a standard deviation or density >= 0");
+  return value;
+}
+
+double Positive(const YamlNode& node, const std::string& what_to_do) {
+  const double value = node.AsDouble();
+  if (!(value > 0.0)) node.Fail("must be positive (got " + FormatDouble(value) + ")", what_to_do);
+  return value;
+}
+
+ImuNoiseParams ReadImuNoise(const YamlNode& imu) {
+  ImuNoiseParams noise;
+  noise.update_rate_hz =
+      Positive(imu.Get("update_rate", "add update_rate: <IMU rate in Hz>"), "write the rate in Hz");
+  noise.gyroscope_noise_density = NonNegative(
+      imu.Get("gyroscope_noise_density", "add gyroscope_noise_density: <rad/s/sqrt(Hz)>"));
+  noise.gyroscope_random_walk = NonNegative(
+      imu.Get("gyroscope_random_walk", "add gyroscope_random_walk: <rad/s^2/sqrt(Hz)>"));
+  noise.accelerometer_noise_density = NonNegative(
+      imu.Get("accelerometer_noise_density", "add accelerometer_noise_density: <m/s^2/sqrt(Hz)>"));
+  noise.accelerometer_random_walk = NonNegative(
+      imu.Get("accelerometer_random_walk", "add accelerometer_random_walk: <m/s^3/sqrt(Hz)>"));
+  return noise;
+}
+
+CameraSensorConfig ReadCameraSensor(const YamlNode& cam) {
+  CameraSensorConfig config;
+  config.name = cam.Get("name", "add name: visible (cam0) or thermal (cam1)").AsString();
+  config.T_I_C = cam.Get("T_imu_cam", "add T_imu_cam: the 4x4 transform T_I_C as a list of 4 rows")
+                     .AsTransform();
+  const YamlNode position =
+      cam.Get("vo_sigma_position", "add vo_sigma_position: [base, per_metre] in m and m/m");
+  const std::vector<double> sigma = position.AsDoubles();
+  if (sigma.size() != 2) {
+    position.Fail("expected 2 values [base, per_metre], found " + std::to_string(sigma.size()),
+                  "write vo_sigma_position: [base, per_metre] (sigma = base + per_metre * range)");
+  }
+  if (!(sigma[0] >= 0.0 && sigma[1] >= 0.0 && sigma[0] + sigma[1] > 0.0)) {
+    position.Fail("base and per_metre must be >= 0 and not both 0",
+                  "write vo_sigma_position: [base, per_metre] (sigma = base + per_metre * range)");
+  }
+  config.vo_sigma_position_base = sigma[0];
+  config.vo_sigma_position_per_metre = sigma[1];
+  config.vo_sigma_rotation = Positive(cam.Get("vo_sigma_rotation", "add vo_sigma_rotation: <rad>"),
+                                      "write the VO rotation standard deviation in rad");
+  return config;
+}
+
+YamlWriter FormatSensors(const std::filesystem::path& file, const SensorsConfig& sensors) {
+  // The reader's rules, checked before writing (ReadImuNoise, ReadCameraSensor).
+  const auto refuse = [&file](const std::string& problem) {
+    throw OutputError(file, 0, "refusing to write " + problem,
+                      "fix the sensor configuration passed to the writer");
+  };
+  const ImuNoiseParams& imu = sensors.imu;
+  if (const std::string problem = imu.Validate(); !problem.empty()) refuse("imu0: " + problem);
+  for (int c = 0; c < kDatasetCameras; ++c) {
+    if (!sensors.cams[c]) continue;
+    const CameraSensorConfig& cam = *sensors.cams[c];
+    const double base = cam.vo_sigma_position_base, per_metre = cam.vo_sigma_position_per_metre;
+    if (cam.name.empty()) refuse(CameraKey(c) + ": an empty name");
+    if (!(base >= 0.0 && per_metre >= 0.0 && base + per_metre > 0.0))
+      refuse(CameraKey(c) + ": vo_sigma_position must be >= 0 and not both 0");
+    if (!(cam.vo_sigma_rotation > 0.0)) refuse(CameraKey(c) + ": vo_sigma_rotation must be > 0");
+  }
+
+  YamlWriter yaml(file);
+  yaml.Comment("Rendezvous dataset sensors (docs/formats.md). Kalibr noise names and units.");
+  yaml.Key(0, "imu0")
+      .Number(1, "update_rate", imu.update_rate_hz)
+      .Number(1, "gyroscope_noise_density", imu.gyroscope_noise_density)
+      .Number(1, "gyroscope_random_walk", imu.gyroscope_random_walk)
+      .Number(1, "accelerometer_noise_density", imu.accelerometer_noise_density)
+      .Number(1, "accelerometer_random_walk", imu.accelerometer_random_walk);
+  for (int c = 0; c < kDatasetCameras; ++c) {
+    if (!sensors.cams[c]) continue;
+    const CameraSensorConfig& cam = *sensors.cams[c];
+    yaml.Key(0, CameraKey(c))
+        .String(1, "name", cam.name)
+        .Matrix(1, "T_imu_cam", cam.T_I_C.Matrix())
+        .Numbers(1, "vo_sigma_position",
+                 {cam.vo_sigma_position_base, cam.vo_sigma_position_per_metre})
+        .Number(1, "vo_sigma_rotation", cam.vo_sigma_rotation);
+  }
+  const Eigen::Vector3d& g = sensors.gravity_T;
+  yaml.Numbers(0, "gravity_T", {g.x(), g.y(), g.z()});
+  return yaml;
+}
+
+// ---- CSV streams --------------------------------------------------------------------------
+
+CsvWriter FormatImu(const std::filesystem::path& file, const std::vector<ImuSample>& imu) {
+  CsvWriter csv(file, kImuHeader);
+  for (const ImuSample& sample : imu) {
+    csv.Timestamp(sample.t_ns);
+    WriteVector3(csv, sample.gyro);
+    WriteVector3(csv, sample.accel);
+    csv.EndRow();
+  }
+  return csv;
+}
+
+CsvWriter FormatVo(const std::filesystem::path& file, const std::vector<VoMeasurement>& vo) {
+  CsvWriter csv(file, kVoHeader);
+  for (const VoMeasurement& m : vo) {
+    csv.Timestamp(m.t_ns);
+    WriteVector3(csv, m.T_T_C.translation());
+    WriteQuaternionWxyz(csv, m.T_T_C.rotation());
+    csv.EndRow();
+  }
+  return csv;
+}
+
+CsvWriter FormatGroundTruth(const std::filesystem::path& file,
+                            const std::vector<GroundTruthState>& states) {
+  CsvWriter csv(file, kGroundTruthHeader);
+  for (const GroundTruthState& s : states) {
+    csv.Timestamp(s.t_ns);
+    WriteVector3(csv, s.T_T_I.translation());
+    WriteQuaternionWxyz(csv, s.T_T_I.rotation());
+    WriteVector3(csv, s.v_T_I);
+    WriteVector3(csv, s.b_g);
+    WriteVector3(csv, s.b_a);
+    csv.EndRow();
+  }
+  return csv;
+}
+
+CsvWriter FormatImages(const std::filesystem::path& file, const std::vector<ImageEntry>& images) {
+  CsvWriter csv(file, kImageHeader);
+  for (const ImageEntry& image : images) {
+    csv.Timestamp(image.t_ns).Text(image.filename);
+    csv.EndRow();
+  }
+  return csv;
+}
+
+StreamSummary Summarize(const std::string& name, const std::vector<int64_t>& t_ns) {
+  StreamSummary summary;
+  summary.name = name;
+  summary.count = t_ns.size();
+  if (t_ns.empty()) return summary;
+  summary.first_ns = t_ns.front();
+  summary.last_ns = t_ns.back();
+  for (size_t i = 1; i < t_ns.size(); ++i)
+    summary.max_gap_ns = std::max(summary.max_gap_ns, t_ns[i] - t_ns[i - 1]);
+  if (t_ns.size() >= 2 && summary.last_ns > summary.first_ns) {
+    summary.mean_rate_hz = static_cast<double>(t_ns.size() - 1) /
+                           (static_cast<double>(summary.last_ns - summary.first_ns) * 1e-9);
+  }
+  return summary;
+}
+
+template <typename Row>
+std::vector<int64_t> Times(const std::vector<Row>& rows) {
+  std::vector<int64_t> t_ns;
+  t_ns.reserve(rows.size());
+  for (const Row& row : rows) t_ns.push_back(row.t_ns);
+  return t_ns;
+}
+
+}  // namespace
+
+// ---- single files ---------------------------------------------------------------------------
+
+SensorsConfig ReadSensorsConfig(const std::filesystem::path& file) {
+  const YamlNode root = YamlNode::LoadFile(file);
+  SensorsConfig sensors;
+  sensors.imu = ReadImuNoise(
+      root.Get("imu0", "add an imu0 section with update_rate and the four Kalibr noise figures"));
+  for (int c = 0; c < kDatasetCameras; ++c) {
+    if (const std::optional<YamlNode> cam = root.Find(CameraKey(c)))
+      sensors.cams[c] = ReadCameraSensor(*cam);
+  }
+  const std::vector<double> g = root.Get("gravity_T",
+                                         "add gravity_T: [gx, gy, gz] in m/s^2 in the target frame "
+                                         "([0, 0, 0] in free fall)")
+                                    .AsDoubles(3);
+  sensors.gravity_T = Eigen::Vector3d(g[0], g[1], g[2]);
+  return sensors;
+}
+
+void WriteSensorsConfig(const std::filesystem::path& file, const SensorsConfig& sensors) {
+  FormatSensors(file, sensors).Commit();
+}
+
+std::vector<ImuSample> ReadImuCsv(const std::filesystem::path& file) {
+  CsvReader reader = OpenTable(file, kImuHeader);
+  std::vector<ImuSample> imu;
+  IncreasingTimestamps order;
+  while (reader.Next()) {
+    const CsvRow& row = reader.row();
+    ImuSample sample;
+    sample.t_ns = row.Int64(0);
+    order.Check(row, sample.t_ns);
+    sample.gyro = ReadVector3(row, 1);
+    sample.accel = ReadVector3(row, 4);
+    imu.push_back(sample);
+  }
+  return imu;
+}
+
+void WriteImuCsv(const std::filesystem::path& file, const std::vector<ImuSample>& imu) {
+  FormatImu(file, imu).Commit();
+}
+
+std::vector<VoMeasurement> ReadVoCsv(const std::filesystem::path& file, int camera) {
+  CsvReader reader = OpenTable(file, kVoHeader);
+  std::vector<VoMeasurement> vo;
+  IncreasingTimestamps order;
+  while (reader.Next()) {
+    const CsvRow& row = reader.row();
+    VoMeasurement m;
+    m.t_ns = row.Int64(0);
+    order.Check(row, m.t_ns);
+    const Eigen::Vector3d p = ReadVector3(row, 1);
+    m.T_T_C = SE3d(ReadQuaternionWxyz(row, 4), p);
+    m.camera = camera;
+    vo.push_back(m);
+  }
+  return vo;
+}
+
+void WriteVoCsv(const std::filesystem::path& file, const std::vector<VoMeasurement>& vo) {
+  FormatVo(file, vo).Commit();
+}
+
+std::vector<GroundTruthState> ReadGroundTruthCsv(const std::filesystem::path& file) {
+  CsvReader reader = OpenTable(file, kGroundTruthHeader);
+  std::vector<GroundTruthState> states;
+  IncreasingTimestamps order;
+  while (reader.Next()) {
+    const CsvRow& row = reader.row();
+    GroundTruthState s;
+    s.t_ns = row.Int64(0);
+    order.Check(row, s.t_ns);
+    const Eigen::Vector3d p = ReadVector3(row, 1);
+    s.T_T_I = SE3d(ReadQuaternionWxyz(row, 4), p);
+    s.v_T_I = ReadVector3(row, 8);
+    s.b_g = ReadVector3(row, 11);
+    s.b_a = ReadVector3(row, 14);
+    states.push_back(s);
+  }
+  return states;
+}
+
+void WriteGroundTruthCsv(const std::filesystem::path& file,
+                         const std::vector<GroundTruthState>& states) {
+  FormatGroundTruth(file, states).Commit();
+}
+
+std::vector<ImageEntry> ReadImageList(const std::filesystem::path& file) {
+  CsvReader reader = OpenTable(file, kImageHeader);
+  const std::filesystem::path data_dir = file.parent_path() / "data";
+  std::vector<ImageEntry> images;
+  IncreasingTimestamps order;
+  while (reader.Next()) {
+    const CsvRow& row = reader.row();
+    ImageEntry image;
+    image.t_ns = row.Int64(0);
+    order.Check(row, image.t_ns);
+    image.filename = row.Text(1);
+    const std::filesystem::path relative(image.filename);
+    const bool escapes = relative.is_absolute() ||
+                         std::any_of(relative.begin(), relative.end(),
+                                     [](const std::filesystem::path& p) { return p == ".."; });
+    if (escapes) {
+      row.Fail(row.DescribeColumn(1) + ": '" + image.filename + "' is not inside data/",
+               "give the file name relative to the data/ folder beside data.csv");
+    }
+    std::error_code ec;
+    if (!std::filesystem::is_regular_file(data_dir / relative, ec)) {
+      row.Fail("image " + (data_dir / relative).string() + " not found",
+               "copy the image there or remove the row");
+    }
+    images.push_back(image);
+  }
+  return images;
+}
+
+void WriteImageList(const std::filesystem::path& file, const std::vector<ImageEntry>& images) {
+  FormatImages(file, images).Commit();
+}
+
+std::filesystem::path ImagePath(const std::filesystem::path& dir, int camera,
+                                const ImageEntry& image) {
+  return dir / CameraKey(camera) / "data" / image.filename;
+}
+
+// ---- whole dataset --------------------------------------------------------------------------
+
+AslDataset ReadAslDataset(const std::filesystem::path& dir) {
+  std::error_code ec;
+  if (!std::filesystem::is_directory(dir, ec)) {
+    throw InputError(dir, 0, "dataset directory not found",
+                     "give the top folder of an ASL/EuRoC dataset (the one holding sensors.yaml "
+                     "and imu0/)");
+  }
+  AslDataset dataset;
+  dataset.sensors = ReadSensorsConfig(dir / "sensors.yaml");
+
+  // imu0 is what makes the folder a dataset; a missing file is more likely a wrong path than a
+  // powered-down IMU, so it is an error (an empty file with only the header is accepted).
+  const std::filesystem::path imu_file = StreamFile(dir, "imu0");
+  if (!std::filesystem::exists(imu_file, ec)) {
+    throw InputError(imu_file, 0, "IMU stream not found",
+                     std::string("an ASL dataset needs imu0/data.csv with the header ") +
+                         kImuHeader + "; check that the path is the dataset's top folder");
+  }
+  dataset.imu = ReadImuCsv(imu_file);
+  if (dataset.imu.empty()) LOG(WARNING) << imu_file.string() << ": no IMU rows";
+
+  for (int c = 0; c < kDatasetCameras; ++c) {
+    const std::filesystem::path vo_file = StreamFile(dir, VoKey(c));
+    if (std::filesystem::exists(vo_file, ec)) {
+      dataset.vo[c] = ReadVoCsv(vo_file, c);
+    } else {
+      VLOG(1) << vo_file.string() << " not present: " << VoKey(c) << " treated as blinded";
+    }
+    if (!dataset.vo[c].empty() && !dataset.sensors.cams[c]) {
+      throw InputError(
+          dir / "sensors.yaml", 0,
+          VoKey(c) + "/data.csv has " + std::to_string(dataset.vo[c].size()) +
+              " rows but there is no " + CameraKey(c) + " section",
+          "add " + CameraKey(c) + " with name, T_imu_cam, vo_sigma_position and vo_sigma_rotation");
+    }
+    const std::filesystem::path image_file = StreamFile(dir, CameraKey(c));
+    if (std::filesystem::exists(image_file, ec)) dataset.images[c] = ReadImageList(image_file);
+  }
+
+  const std::filesystem::path truth_file = StreamFile(dir, kGroundTruthFolder);
+  if (std::filesystem::exists(truth_file, ec))
+    dataset.ground_truth = ReadGroundTruthCsv(truth_file);
+  return dataset;
+}
+
+void WriteAslDataset(const std::filesystem::path& dir, const AslDataset& dataset) {
+  // Format (and so check) everything first: a bad value must not leave half a dataset behind.
+  std::vector<YamlWriter> yaml;
+  std::vector<CsvWriter> csv;
+  yaml.push_back(FormatSensors(dir / "sensors.yaml", dataset.sensors));
+  csv.push_back(FormatImu(StreamFile(dir, "imu0"), dataset.imu));
+  for (int c = 0; c < kDatasetCameras; ++c) {
+    if (!dataset.vo[c].empty() && !dataset.sensors.cams[c]) {
+      throw OutputError(dir / "sensors.yaml", 0,
+                        "refusing to write " + VoKey(c) + " without a " + CameraKey(c) +
+                            " section (the reader would reject the dataset)",
+                        "set sensors.cams[" + std::to_string(c) + "]");
+    }
+    if (!dataset.vo[c].empty() || dataset.sensors.cams[c])
+      csv.push_back(FormatVo(StreamFile(dir, VoKey(c)), dataset.vo[c]));
+    if (!dataset.images[c].empty())
+      csv.push_back(FormatImages(StreamFile(dir, CameraKey(c)), dataset.images[c]));
+  }
+  if (dataset.ground_truth)
+    csv.push_back(FormatGroundTruth(StreamFile(dir, kGroundTruthFolder), *dataset.ground_truth));
+
+  for (CsvWriter& writer : csv) writer.Commit();
+  for (YamlWriter& writer : yaml) writer.Commit();
+}
+
+std::vector<StreamSummary> SummarizeAslDataset(const AslDataset& dataset) {
+  std::vector<StreamSummary> summaries;
+  summaries.push_back(Summarize("imu0", Times(dataset.imu)));
+  for (int c = 0; c < kDatasetCameras; ++c)
+    summaries.push_back(Summarize(VoKey(c), Times(dataset.vo[c])));
+  if (dataset.ground_truth)
+    summaries.push_back(Summarize(kGroundTruthFolder, Times(*dataset.ground_truth)));
+  for (int c = 0; c < kDatasetCameras; ++c) {
+    if (!dataset.images[c].empty())
+      summaries.push_back(Summarize(CameraKey(c), Times(dataset.images[c])));
+  }
+  return summaries;
+}
+
+std::string FormatStreamSummary(const StreamSummary& s) {
+  if (s.count == 0) return s.name + ": empty";
+  char figures[160];
+  std::snprintf(figures, sizeof(figures), " (%.3f s), mean %.2f Hz, largest gap %.3f s",
+                static_cast<double>(s.last_ns - s.first_ns) * 1e-9, s.mean_rate_hz,
+                static_cast<double>(s.max_gap_ns) * 1e-9);
+  return s.name + ": " + std::to_string(s.count) + (s.count == 1 ? " row, " : " rows, ") +
+         FormatNanosecondsAsSeconds(s.first_ns) + " s to " + FormatNanosecondsAsSeconds(s.last_ns) +
+         " s" + figures;
+}
+
+}  // namespace dualspec::io

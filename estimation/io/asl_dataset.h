@@ -1,0 +1,126 @@
+// The rendezvous dataset, ASL/EuRoC layout (docs/formats.md, "Rendezvous dataset"):
+//
+//   DS/sensors.yaml                            IMU noise, T_imu_cam and VO noise per camera,
+//   gravity DS/imu0/data.csv                           required DS/vo0/data.csv, DS/vo1/data.csv
+//   optional (a missing or empty stream = blinded sensor) DS/state_groundtruth_estimate0/data.csv
+//   optional DS/cam0/data.csv (+ data/<file>), cam1     optional image lists
+//
+// Every reader checks each row (field count, strict numbers, NaN/inf, unit quaternions, strictly
+// increasing timestamps) and throws InputError with file:line; nothing is dropped silently.
+#pragma once
+
+#include <Eigen/Core>
+#include <array>
+#include <cstdint>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "estimation/models/geometry/se3.h"
+#include "estimation/models/imu/imu_types.h"
+
+namespace dualspec::io {
+
+/// Cameras of the dataset: 0 visible (vo0, cam0), 1 thermal (vo1, cam1).
+inline constexpr int kDatasetCameras = 2;
+
+/// One VO output: the pose of camera C in the target frame, T_T_C, measured at t_ns.
+struct VoMeasurement {
+  int64_t t_ns = 0;
+  SE3d T_T_C;
+  int camera = 0;  ///< stream index: 0 = vo0 (visible), 1 = vo1 (thermal)
+};
+
+/// One ground-truth row: pose and velocity of I in T, gyro and accelerometer biases.
+struct GroundTruthState {
+  int64_t t_ns = 0;
+  SE3d T_T_I;
+  Eigen::Vector3d v_T_I = Eigen::Vector3d::Zero();  ///< m/s, expressed in T
+  Eigen::Vector3d b_g = Eigen::Vector3d::Zero();    ///< rad/s
+  Eigen::Vector3d b_a = Eigen::Vector3d::Zero();    ///< m/s^2
+};
+
+/// A camN section of sensors.yaml.
+struct CameraSensorConfig {
+  std::string name;                          ///< e.g. "visible", "thermal"
+  SE3d T_I_C;                                ///< T_imu_cam
+  double vo_sigma_position_base = 0.0;       ///< m
+  double vo_sigma_position_per_metre = 0.0;  ///< m per m of range to the target
+  double vo_sigma_rotation = 0.0;            ///< rad
+
+  /// Position sigma of a VO pose at `range_m` from the target (spec: base + per_metre * range).
+  double VoSigmaPosition(double range_m) const {
+    return vo_sigma_position_base + vo_sigma_position_per_metre * range_m;
+  }
+};
+
+/// sensors.yaml.
+struct SensorsConfig {
+  ImuNoiseParams imu;
+  /// cam0, cam1; a section may be absent when its VO stream is missing or empty.
+  std::array<std::optional<CameraSensorConfig>, kDatasetCameras> cams;
+  Eigen::Vector3d gravity_T = Eigen::Vector3d::Zero();  ///< m/s^2 in T ([0,0,0] in free fall)
+};
+
+/// One row of camN/data.csv: the image camN/data/<filename> taken at t_ns.
+struct ImageEntry {
+  int64_t t_ns = 0;
+  std::string filename;
+};
+
+struct AslDataset {
+  SensorsConfig sensors;
+  std::vector<ImuSample> imu;
+  std::array<std::vector<VoMeasurement>, kDatasetCameras> vo;   ///< empty = blinded sensor
+  std::optional<std::vector<GroundTruthState>> ground_truth;    ///< absent in real data
+  std::array<std::vector<ImageEntry>, kDatasetCameras> images;  ///< empty = no images
+};
+
+/// Reads the dataset in `dir`. InputError when dir, sensors.yaml or imu0/data.csv is missing,
+/// when any file is malformed (file:line or key), when a VO stream has rows but sensors.yaml has
+/// no section for its camera, or when an image listed in camN/data.csv does not exist.
+AslDataset ReadAslDataset(const std::filesystem::path& dir);
+
+/// Writes sensors.yaml and every stream: imu0 always, voN when it has rows or sensors.yaml has
+/// camN (header only when empty), ground truth when present, camN/data.csv when there are
+/// images (the image files themselves are the caller's). Everything is formatted and checked
+/// before the first file is written, and each file is replaced atomically; OutputError otherwise.
+void WriteAslDataset(const std::filesystem::path& dir, const AslDataset& dataset);
+
+// The single files, for tools that produce or consume one stream.
+SensorsConfig ReadSensorsConfig(const std::filesystem::path& file);
+void WriteSensorsConfig(const std::filesystem::path& file, const SensorsConfig& sensors);
+std::vector<ImuSample> ReadImuCsv(const std::filesystem::path& file);
+void WriteImuCsv(const std::filesystem::path& file, const std::vector<ImuSample>& imu);
+/// `camera` is stored in each measurement (0 for vo0, 1 for vo1).
+std::vector<VoMeasurement> ReadVoCsv(const std::filesystem::path& file, int camera);
+void WriteVoCsv(const std::filesystem::path& file, const std::vector<VoMeasurement>& vo);
+std::vector<GroundTruthState> ReadGroundTruthCsv(const std::filesystem::path& file);
+void WriteGroundTruthCsv(const std::filesystem::path& file,
+                         const std::vector<GroundTruthState>& states);
+/// camN/data.csv; each filename must be relative and exist in the data/ folder beside the file.
+std::vector<ImageEntry> ReadImageList(const std::filesystem::path& file);
+void WriteImageList(const std::filesystem::path& file, const std::vector<ImageEntry>& images);
+
+/// dir/camN/data/<filename>.
+std::filesystem::path ImagePath(const std::filesystem::path& dir, int camera,
+                                const ImageEntry& image);
+
+/// Per-stream figures for `dualspec validate`.
+struct StreamSummary {
+  std::string name;  ///< "imu0", "vo0", "vo1", "state_groundtruth_estimate0", "cam0", "cam1"
+  size_t count = 0;
+  int64_t first_ns = 0;
+  int64_t last_ns = 0;
+  double mean_rate_hz = 0.0;  ///< (count - 1) / duration; 0 below two rows
+  int64_t max_gap_ns = 0;     ///< largest interval between consecutive rows
+};
+
+/// imu0, vo0, vo1 always; ground truth and image lists when present.
+std::vector<StreamSummary> SummarizeAslDataset(const AslDataset& dataset);
+/// One line, e.g. "imu0: 12001 rows, 1403636579.000000000 s to 1403636639.000000000 s (60.000 s),
+/// mean 200.00 Hz, largest gap 0.005 s"; "vo1: empty".
+std::string FormatStreamSummary(const StreamSummary& summary);
+
+}  // namespace dualspec::io

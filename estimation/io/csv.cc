@@ -1,0 +1,232 @@
+#include "estimation/io/csv.h"
+
+#include <cmath>
+
+#include "estimation/io/atomic_file.h"
+#include "estimation/io/error.h"
+#include "estimation/io/numbers.h"
+
+namespace dualspec::io {
+namespace {
+
+bool IsBlank(char c) { return c == ' ' || c == '\t' || c == '\r'; }
+
+std::string_view Trim(std::string_view s) {
+  while (!s.empty() && IsBlank(s.front())) s.remove_prefix(1);
+  while (!s.empty() && IsBlank(s.back())) s.remove_suffix(1);
+  return s;
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------------
+// CsvRow
+
+std::string CsvRow::DescribeColumn(size_t column) const {
+  std::string text = "column " + std::to_string(column + 1);
+  if (column_names_ && column < column_names_->size())
+    text += " (" + (*column_names_)[column] + ")";
+  return text;
+}
+
+void CsvRow::Fail(const std::string& problem, const std::string& what_to_do) const {
+  throw InputError(*file_, line_, problem, what_to_do);
+}
+
+void CsvRow::FailField(size_t column, const std::string& problem,
+                       const std::string& what_to_do) const {
+  Fail(DescribeColumn(column) + ": " + problem, what_to_do);
+}
+
+double CsvRow::Double(size_t column) const {
+  double value = 0.0;
+  const ParseStatus status = ParseDouble(Field(column), &value);
+  if (status != ParseStatus::kOk) {
+    FailField(column, DescribeParseFailure(status, Field(column)),
+              status == ParseStatus::kNonFinite
+                  ? "remove or repair the row: NaN and inf are not valid measurements"
+                  : "write a plain decimal number such as -0.125 or 1.5e-3");
+  }
+  return value;
+}
+
+int64_t CsvRow::Int64(size_t column) const {
+  int64_t value = 0;
+  const ParseStatus status = ParseInt64(Field(column), &value);
+  if (status != ParseStatus::kOk) {
+    FailField(column, DescribeParseFailure(status, Field(column), "an integer"),
+              "write an integer; timestamps are int64 nanoseconds without decimal point or "
+              "exponent (e.g. 1403636579758555392)");
+  }
+  return value;
+}
+
+int64_t CsvRow::SecondsAsNanoseconds(size_t column) const {
+  int64_t value = 0;
+  const ParseStatus status = ParseSecondsToNanoseconds(Field(column), &value);
+  if (status != ParseStatus::kOk) {
+    FailField(column, DescribeParseFailure(status, Field(column)),
+              "write the time in seconds as a decimal number (e.g. 1403636579.758555392)");
+  }
+  return value;
+}
+
+std::string CsvRow::Text(size_t column) const {
+  if (Field(column).empty()) FailField(column, "empty field", "fill in the field");
+  return std::string(Field(column));
+}
+
+// ---------------------------------------------------------------------------------------------
+// CsvReader
+
+CsvReader::CsvReader(std::filesystem::path file, std::vector<std::string> column_names,
+                     std::string layout, CsvSeparator separator)
+    : file_(std::move(file)),
+      column_names_(std::move(column_names)),
+      layout_(std::move(layout)),
+      separator_(separator) {
+  std::error_code ec;
+  if (!std::filesystem::exists(file_, ec))
+    throw InputError(file_, 0, "file not found", "check the path (see docs/formats.md)");
+  if (std::filesystem::is_directory(file_, ec))
+    throw InputError(file_, 0, "is a directory, not a file", "give the path of the file");
+  in_.open(file_, std::ios::binary);
+  if (!in_) throw InputError(file_, 0, "cannot open file", "check the file's read permission");
+  row_.file_ = &file_;
+  row_.column_names_ = &column_names_;
+}
+
+bool CsvReader::Next() {
+  while (std::getline(in_, row_.text_)) {
+    ++line_;
+    // A UTF-8 byte order mark (spreadsheet exports) is not part of the first field.
+    if (line_ == 1 && row_.text_.rfind("\xEF\xBB\xBF", 0) == 0) row_.text_.erase(0, 3);
+    const std::string_view content = Trim(row_.text_);
+    if (content.empty() || content.front() == '#') continue;
+    row_.line_ = line_;
+    Split();
+    if (row_.fields_.size() != column_names_.size()) {
+      row_.Fail("expected " + std::to_string(column_names_.size()) + " fields, found " +
+                    std::to_string(row_.fields_.size()),
+                "every data row must follow the layout " + layout_ +
+                    " (header and comment lines start with '#')");
+    }
+    return true;
+  }
+  if (in_.bad()) throw InputError(file_, line_, "read error", "check the disk and the file");
+  return false;
+}
+
+void CsvReader::Split() {
+  row_.fields_.clear();
+  const std::string_view text = Trim(row_.text_);
+  if (separator_ == CsvSeparator::kComma) {
+    size_t begin = 0;
+    while (true) {
+      const size_t comma = text.find(',', begin);
+      row_.fields_.push_back(Trim(text.substr(begin, comma - begin)));
+      if (comma == std::string_view::npos) break;
+      begin = comma + 1;
+    }
+  } else {
+    size_t i = 0;
+    while (i < text.size()) {
+      while (i < text.size() && IsBlank(text[i])) ++i;
+      const size_t begin = i;
+      while (i < text.size() && !IsBlank(text[i])) ++i;
+      if (i > begin) row_.fields_.push_back(text.substr(begin, i - begin));
+    }
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// IncreasingTimestamps
+
+void IncreasingTimestamps::Check(const CsvRow& row, int64_t t_ns) {
+  if (has_previous_ && t_ns <= previous_ns_) {
+    const std::string where = " on line " + std::to_string(previous_line_);
+    row.Fail(t_ns == previous_ns_
+                 ? "duplicate timestamp " + std::to_string(t_ns) + " (also" + where + ")"
+                 : "timestamp " + std::to_string(t_ns) + " is earlier than " +
+                       std::to_string(previous_ns_) + where,
+             "rows must be sorted by strictly increasing time: sort the file on its first "
+             "column and remove duplicated rows");
+  }
+  has_previous_ = true;
+  previous_ns_ = t_ns;
+  previous_line_ = row.line();
+}
+
+// ---------------------------------------------------------------------------------------------
+// CsvWriter
+
+CsvWriter::CsvWriter(std::filesystem::path file, std::string_view header, char separator)
+    : file_(std::move(file)), separator_(separator) {
+  text_.append(header);
+  text_ += '\n';
+}
+
+void CsvWriter::Separate() {
+  if (!row_empty_) text_ += separator_;
+  row_empty_ = false;
+}
+
+CsvWriter& CsvWriter::Int(int64_t value) {
+  Separate();
+  text_ += std::to_string(value);
+  return *this;
+}
+
+CsvWriter& CsvWriter::Double(double value) {
+  if (!std::isfinite(value)) {
+    throw OutputError(file_, line_ + 1,
+                      "refusing to write the non-finite value " + FormatDouble(value),
+                      "the data to be written contains NaN or inf; fix the computation that "
+                      "produced it");
+  }
+  Separate();
+  text_ += FormatDouble(value);
+  return *this;
+}
+
+CsvWriter& CsvWriter::Timestamp(int64_t t_ns, TimeFormat format) {
+  if (has_time_ && t_ns <= last_time_ns_) {
+    throw OutputError(file_, line_ + 1,
+                      "refusing to write timestamp " + std::to_string(t_ns) + " after " +
+                          std::to_string(last_time_ns_),
+                      "the rows to be written must be sorted by strictly increasing time; sort "
+                      "them and remove duplicates");
+  }
+  has_time_ = true;
+  last_time_ns_ = t_ns;
+  Separate();
+  text_ += format == TimeFormat::kSeconds ? FormatNanosecondsAsSeconds(t_ns) : std::to_string(t_ns);
+  return *this;
+}
+
+CsvWriter& CsvWriter::Text(std::string_view value) {
+  const bool breaks_layout =
+      value.empty() || value.front() == '#' || value.find('\n') != std::string_view::npos ||
+      value.find('\r') != std::string_view::npos ||
+      (separator_ == ' ' ? value.find_first_of(" \t") : value.find(separator_)) !=
+          std::string_view::npos;
+  if (breaks_layout) {
+    throw OutputError(file_, line_ + 1,
+                      "refusing to write the text field '" + std::string(value) + "'",
+                      "text fields must be non-empty, must not start with '#' and must not "
+                      "contain the separator or a line break; rename the item");
+  }
+  Separate();
+  text_.append(value);
+  return *this;
+}
+
+void CsvWriter::EndRow() {
+  text_ += '\n';
+  row_empty_ = true;
+  ++line_;
+}
+
+void CsvWriter::Commit() { WriteFileAtomically(file_, text_); }
+
+}  // namespace dualspec::io

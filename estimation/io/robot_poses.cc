@@ -1,0 +1,47 @@
+#include "estimation/io/robot_poses.h"
+
+#include <map>
+
+#include "estimation/io/csv.h"
+#include "estimation/io/csv_geometry.h"
+
+namespace dualspec::io {
+namespace {
+
+constexpr char kHeader[] = "#stem,p_x,p_y,p_z [m],q_w,q_x,q_y,q_z";
+
+}  // namespace
+
+std::vector<RobotPose> ReadRobotPoses(const std::filesystem::path& file) {
+  CsvReader reader(file, {"stem", "p_x", "p_y", "p_z [m]", "q_w", "q_x", "q_y", "q_z"},
+                   std::string("'") + (kHeader + 1) + "'");
+  std::vector<RobotPose> poses;
+  std::map<std::string, int> line_of_stem;
+  while (reader.Next()) {
+    const CsvRow& row = reader.row();
+    RobotPose pose;
+    pose.stem = row.Text(0);
+    const auto [it, inserted] = line_of_stem.emplace(pose.stem, row.line());
+    if (!inserted) {
+      row.Fail("stem '" + pose.stem + "' already given on line " + std::to_string(it->second),
+               "give each image stem one robot pose");
+    }
+    const Eigen::Vector3d p = ReadVector3(row, 1);
+    pose.T_B_E = SE3d(ReadQuaternionWxyz(row, 4), p);
+    poses.push_back(pose);
+  }
+  return poses;
+}
+
+void WriteRobotPoses(const std::filesystem::path& file, const std::vector<RobotPose>& poses) {
+  CsvWriter csv(file, kHeader);
+  for (const RobotPose& pose : poses) {
+    csv.Text(pose.stem);
+    WriteVector3(csv, pose.T_B_E.translation());
+    WriteQuaternionWxyz(csv, pose.T_B_E.rotation());
+    csv.EndRow();
+  }
+  csv.Commit();
+}
+
+}  // namespace dualspec::io

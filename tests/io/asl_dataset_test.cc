@@ -1,0 +1,437 @@
+// The ASL/EuRoC rendezvous dataset: round trip, the spec's headers and quaternion order, and
+// every malformed input with its file:line or key.
+#include "estimation/io/asl_dataset.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "tests/io/io_test_util.h"
+#include "tests/test_support.h"
+
+namespace dualspec::io {
+namespace {
+
+using testing::ErrorMessage;
+using testing::FirstLine;
+using testing::ListDir;
+using testing::ReadText;
+using testing::WriteText;
+
+// The header lines of the interface specification, verbatim.
+const char kImuHeader[] =
+    "#timestamp [ns],w_RS_S_x,w_RS_S_y,w_RS_S_z [rad s^-1],a_RS_S_x,a_RS_S_y,a_RS_S_z [m s^-2]";
+const char kVoHeader[] = "#timestamp [ns],p_TC_x,p_TC_y,p_TC_z [m],q_TC_w,q_TC_x,q_TC_y,q_TC_z";
+const char kGroundTruthHeader[] =
+    "#timestamp,p_x,p_y,p_z,q_w,q_x,q_y,q_z,v_x,v_y,v_z,bw_x,bw_y,bw_z,ba_x,ba_y,ba_z";
+const char kImageHeader[] = "#timestamp [ns],filename";
+
+// A sensors.yaml as a user would write it from the spec (T_imu_cam as nested flow lists).
+const char kSensorsYaml[] = R"(imu0:
+  update_rate: 200.0
+  gyroscope_noise_density: 1.6968e-04
+  gyroscope_random_walk: 1.9393e-05
+  accelerometer_noise_density: 2.0000e-3
+  accelerometer_random_walk: 3.0000e-3
+cam0:
+  name: visible
+  T_imu_cam: [[0, -1, 0, 0.05], [1, 0, 0, 0.01], [0, 0, 1, -0.02], [0, 0, 0, 1]]
+  vo_sigma_position: [0.01, 0.02]
+  vo_sigma_rotation: 0.005
+cam1:
+  name: thermal
+  T_imu_cam:
+  - [1.0, 0.0, 0.0, -0.05]
+  - [0.0, 1.0, 0.0, 0.0]
+  - [0.0, 0.0, 1.0, 0.0]
+  - [0.0, 0.0, 0.0, 1.0]
+  vo_sigma_position: [0.02, 0.03]
+  vo_sigma_rotation: 0.01
+gravity_T: [0.0, 0.0, -9.81]
+)";
+
+constexpr int64_t kT0 = 1403636579758555392LL;
+
+SE3d RandomPose(std::mt19937* rng) {
+  std::normal_distribution<double> n(0.0, 1.0);
+  return SE3d::Exp(
+      (Vec6<double>() << n(*rng), n(*rng), n(*rng), n(*rng), n(*rng), n(*rng)).finished());
+}
+
+AslDataset MakeDataset() {
+  std::mt19937 rng(5);
+  std::normal_distribution<double> n(0.0, 1.0);
+  AslDataset d;
+  d.sensors.imu.update_rate_hz = 200.0;
+  d.sensors.imu.gyroscope_noise_density = 1.6968e-04;
+  d.sensors.imu.gyroscope_random_walk = 1.9393e-05;
+  d.sensors.imu.accelerometer_noise_density = 2.0e-3;
+  d.sensors.imu.accelerometer_random_walk = 3.0e-3;
+  d.sensors.cams[0] = CameraSensorConfig{"visible", RandomPose(&rng), 0.01, 0.02, 0.005};
+  d.sensors.cams[1] = CameraSensorConfig{"thermal", RandomPose(&rng), 0.02, 0.03, 0.01};
+  d.sensors.gravity_T = Eigen::Vector3d(0.1, -0.2, -9.81);
+  for (int i = 0; i <= 200; ++i) {
+    ImuSample s;
+    s.t_ns = kT0 + i * 5000000LL;
+    s.gyro = Eigen::Vector3d(n(rng), n(rng), n(rng));
+    s.accel = Eigen::Vector3d(n(rng), n(rng), n(rng)) * 10.0;
+    d.imu.push_back(s);
+  }
+  for (int i = 0; i < 20; ++i)
+    d.vo[0].push_back({kT0 + 1234567 + i * 50000000LL, RandomPose(&rng), 0});
+  // vo[1] stays empty: the thermal camera is blinded.
+  d.ground_truth.emplace();
+  for (int i = 0; i < 50; ++i) {
+    GroundTruthState s;
+    s.t_ns = kT0 + i * 20000000LL + 1;
+    s.T_T_I = RandomPose(&rng);
+    s.v_T_I = Eigen::Vector3d(n(rng), n(rng), n(rng));
+    s.b_g = Eigen::Vector3d(n(rng), n(rng), n(rng)) * 1e-3;
+    s.b_a = Eigen::Vector3d(n(rng), n(rng), n(rng)) * 1e-2;
+    d.ground_truth->push_back(s);
+  }
+  for (int i = 0; i < 3; ++i) {
+    const int64_t t = kT0 + i * 50000000LL;
+    d.images[0].push_back({t, std::to_string(t) + ".png"});
+  }
+  return d;
+}
+
+void WriteImageFiles(const std::filesystem::path& dir, const AslDataset& d) {
+  for (int c = 0; c < kDatasetCameras; ++c)
+    for (const ImageEntry& image : d.images[c]) WriteText(ImagePath(dir, c, image), "png");
+}
+
+void ExpectSamePose(const SE3d& a, const SE3d& b) {
+  EXPECT_EQ(a.translation(), b.translation());
+  EXPECT_LT(PoseDistance(a, b).first, 1e-15);
+}
+
+int LineOf(const std::string& text, const std::string& part) {
+  const size_t pos = text.find(part);
+  EXPECT_NE(pos, std::string::npos) << part;
+  return 1 + static_cast<int>(std::count(text.begin(), text.begin() + pos, '\n'));
+}
+
+std::string Replace(std::string text, const std::string& from, const std::string& to) {
+  const size_t pos = text.find(from);
+  EXPECT_NE(pos, std::string::npos) << from;
+  return text.replace(pos, from.size(), to);
+}
+
+TEST(AslDataset, RoundTrip) {
+  const auto dir = dualspec::testing::ScratchDir("asl");
+  const AslDataset d = MakeDataset();
+  WriteAslDataset(dir, d);
+  WriteImageFiles(dir, d);
+  const AslDataset back = ReadAslDataset(dir);
+
+  const ImuNoiseParams& a = d.sensors.imu;
+  const ImuNoiseParams& b = back.sensors.imu;
+  EXPECT_EQ(a.update_rate_hz, b.update_rate_hz);
+  EXPECT_EQ(a.gyroscope_noise_density, b.gyroscope_noise_density);
+  EXPECT_EQ(a.gyroscope_random_walk, b.gyroscope_random_walk);
+  EXPECT_EQ(a.accelerometer_noise_density, b.accelerometer_noise_density);
+  EXPECT_EQ(a.accelerometer_random_walk, b.accelerometer_random_walk);
+  for (int c = 0; c < kDatasetCameras; ++c) {
+    ASSERT_TRUE(back.sensors.cams[c].has_value());
+    const CameraSensorConfig& x = *d.sensors.cams[c];
+    const CameraSensorConfig& y = *back.sensors.cams[c];
+    EXPECT_EQ(x.name, y.name);
+    EXPECT_LT(PoseDistance(x.T_I_C, y.T_I_C).first, 1e-14);
+    EXPECT_LT(PoseDistance(x.T_I_C, y.T_I_C).second, 1e-14);
+    EXPECT_EQ(x.vo_sigma_position_base, y.vo_sigma_position_base);
+    EXPECT_EQ(x.vo_sigma_position_per_metre, y.vo_sigma_position_per_metre);
+    EXPECT_EQ(x.vo_sigma_rotation, y.vo_sigma_rotation);
+  }
+  EXPECT_EQ(back.sensors.gravity_T, d.sensors.gravity_T);
+
+  ASSERT_EQ(back.imu.size(), d.imu.size());
+  for (size_t i = 0; i < d.imu.size(); ++i) {
+    EXPECT_EQ(back.imu[i].t_ns, d.imu[i].t_ns);
+    EXPECT_EQ(back.imu[i].gyro, d.imu[i].gyro);
+    EXPECT_EQ(back.imu[i].accel, d.imu[i].accel);
+  }
+  ASSERT_EQ(back.vo[0].size(), d.vo[0].size());
+  for (size_t i = 0; i < d.vo[0].size(); ++i) {
+    EXPECT_EQ(back.vo[0][i].t_ns, d.vo[0][i].t_ns);
+    EXPECT_EQ(back.vo[0][i].camera, 0);
+    ExpectSamePose(back.vo[0][i].T_T_C, d.vo[0][i].T_T_C);
+  }
+  EXPECT_TRUE(back.vo[1].empty());
+  ASSERT_TRUE(back.ground_truth.has_value());
+  ASSERT_EQ(back.ground_truth->size(), d.ground_truth->size());
+  for (size_t i = 0; i < d.ground_truth->size(); ++i) {
+    const GroundTruthState& x = (*d.ground_truth)[i];
+    const GroundTruthState& y = (*back.ground_truth)[i];
+    EXPECT_EQ(x.t_ns, y.t_ns);
+    ExpectSamePose(x.T_T_I, y.T_T_I);
+    EXPECT_EQ(x.v_T_I, y.v_T_I);
+    EXPECT_EQ(x.b_g, y.b_g);
+    EXPECT_EQ(x.b_a, y.b_a);
+  }
+  ASSERT_EQ(back.images[0].size(), 3u);
+  EXPECT_EQ(back.images[0][1].t_ns, d.images[0][1].t_ns);
+  EXPECT_EQ(back.images[0][1].filename, d.images[0][1].filename);
+  EXPECT_TRUE(back.images[1].empty());
+}
+
+TEST(AslDataset, WritesTheSpecHeaders) {
+  const auto dir = dualspec::testing::ScratchDir("asl");
+  WriteAslDataset(dir, MakeDataset());
+  EXPECT_EQ(FirstLine(dir / "imu0" / "data.csv"), kImuHeader);
+  EXPECT_EQ(FirstLine(dir / "vo0" / "data.csv"), kVoHeader);
+  EXPECT_EQ(ReadText(dir / "vo1" / "data.csv"), std::string(kVoHeader) + "\n");  // blinded
+  EXPECT_EQ(FirstLine(dir / "state_groundtruth_estimate0" / "data.csv"), kGroundTruthHeader);
+  EXPECT_EQ(FirstLine(dir / "cam0" / "data.csv"), kImageHeader);
+  EXPECT_FALSE(std::filesystem::exists(dir / "cam1"));
+  const std::string sensors = ReadText(dir / "sensors.yaml");
+  EXPECT_CONTAINS(sensors, "\nimu0:\n  update_rate: 200.0\n  gyroscope_noise_density: ");
+  EXPECT_CONTAINS(sensors, "\ncam1:\n  name: thermal\n  T_imu_cam:\n  - [");
+  EXPECT_CONTAINS(sensors, "  vo_sigma_position: [0.02, 0.03]\n  vo_sigma_rotation: 0.01\n");
+  EXPECT_CONTAINS(sensors, "\ngravity_T: [0.1, -0.2, -9.81]\n");
+}
+
+TEST(AslDataset, HandWrittenFilesFollowTheSpecQuaternionOrder) {
+  const auto dir = dualspec::testing::ScratchDir("asl");
+  WriteText(dir / "sensors.yaml", kSensorsYaml);
+  WriteText(
+      dir / "imu0" / "data.csv",
+      std::string(kImuHeader) + "\n1000,0.1,0.2,0.3,0.0,0.0,9.81\n1005,0.1,0.2,0.3,0,0,9.8\n");
+  // Row 1: w,x,y,z = cos45,0,0,sin45: +90 degrees about z. Row 2: w,x,y,z = 0,1,0,0: 180 about x
+  // (read as x,y,z,w it would be 180 degrees about y).
+  WriteText(dir / "vo0" / "data.csv", std::string(kVoHeader) +
+                                          "\n1000,1.0,2.0,3.0,0.7071067811865476,0.0,0.0,"
+                                          "0.7071067811865476\n2000,0,0,0,0,1,0,0\n");
+  WriteText(dir / "state_groundtruth_estimate0" / "data.csv",
+            std::string(kGroundTruthHeader) +
+                "\n1000,1,2,3,0.7071067811865476,0,0,0.7071067811865476,4,5,6,7,8,9,10,11,12\n");
+  const AslDataset d = ReadAslDataset(dir);
+
+  ASSERT_EQ(d.vo[0].size(), 2u);
+  EXPECT_TRUE((d.vo[0][0].T_T_C.rotation() * Eigen::Vector3d::UnitX())
+                  .isApprox(Eigen::Vector3d::UnitY(), 1e-12));
+  EXPECT_EQ(d.vo[0][0].T_T_C.translation(), Eigen::Vector3d(1, 2, 3));
+  EXPECT_TRUE((d.vo[0][1].T_T_C.rotation() * Eigen::Vector3d::UnitY())
+                  .isApprox(-Eigen::Vector3d::UnitY(), 1e-12));
+  EXPECT_TRUE((d.vo[0][1].T_T_C.rotation() * Eigen::Vector3d::UnitX())
+                  .isApprox(Eigen::Vector3d::UnitX(), 1e-12));
+  EXPECT_TRUE(d.vo[1].empty()) << "vo1 missing = blinded";
+
+  ASSERT_TRUE(d.ground_truth.has_value());
+  const GroundTruthState& s = d.ground_truth->front();
+  EXPECT_TRUE((s.T_T_I.rotation() * Eigen::Vector3d::UnitX()).isApprox(Eigen::Vector3d::UnitY()));
+  EXPECT_EQ(s.v_T_I, Eigen::Vector3d(4, 5, 6));
+  EXPECT_EQ(s.b_g, Eigen::Vector3d(7, 8, 9));
+  EXPECT_EQ(s.b_a, Eigen::Vector3d(10, 11, 12));
+
+  ASSERT_EQ(d.imu.size(), 2u);
+  EXPECT_EQ(d.imu[0].gyro, Eigen::Vector3d(0.1, 0.2, 0.3));
+  EXPECT_EQ(d.imu[0].accel, Eigen::Vector3d(0, 0, 9.81));
+
+  // T_imu_cam as a list of rows: the first row is the first matrix row.
+  const SE3d& T_I_C0 = d.sensors.cams[0]->T_I_C;
+  EXPECT_TRUE((T_I_C0 * Eigen::Vector3d::Zero()).isApprox(Eigen::Vector3d(0.05, 0.01, -0.02)));
+  EXPECT_TRUE((T_I_C0.rotation() * Eigen::Vector3d::UnitX()).isApprox(Eigen::Vector3d::UnitY()));
+  EXPECT_EQ(d.sensors.cams[0]->name, "visible");
+  EXPECT_EQ(d.sensors.cams[0]->VoSigmaPosition(2.0), 0.01 + 0.02 * 2.0);
+  EXPECT_EQ(d.sensors.gravity_T, Eigen::Vector3d(0, 0, -9.81));
+  EXPECT_FALSE(d.images[0].size());
+}
+
+TEST(AslDataset, BlindedAndPoweredDownStreams) {
+  const auto dir = dualspec::testing::ScratchDir("asl");
+  WriteText(dir / "sensors.yaml", kSensorsYaml);
+  WriteText(dir / "imu0" / "data.csv", std::string(kImuHeader) + "\n");  // header only
+  WriteText(dir / "vo0" / "data.csv", std::string(kVoHeader) + "\n");
+  const AslDataset d = ReadAslDataset(dir);
+  EXPECT_TRUE(d.imu.empty());
+  EXPECT_TRUE(d.vo[0].empty());
+  EXPECT_TRUE(d.vo[1].empty());
+  EXPECT_FALSE(d.ground_truth.has_value());
+
+  // Without camera sections, empty VO streams are still fine.
+  const std::string no_cams = kSensorsYaml;
+  WriteText(dir / "sensors.yaml",
+            no_cams.substr(0, no_cams.find("cam0:")) + "gravity_T: [0.0, 0.0, 0.0]\n");
+  const AslDataset free_fall = ReadAslDataset(dir);
+  EXPECT_FALSE(free_fall.sensors.cams[0].has_value());
+  EXPECT_EQ(free_fall.sensors.gravity_T, Eigen::Vector3d::Zero());
+}
+
+TEST(AslDataset, QuaternionSlightlyOffUnitIsNormalised) {
+  const auto dir = dualspec::testing::ScratchDir("asl");
+  WriteText(dir / "vo.csv", std::string(kVoHeader) + "\n1,0,0,0,1.0005,0,0,0\n");
+  const std::vector<VoMeasurement> vo = ReadVoCsv(dir / "vo.csv", 1);
+  ASSERT_EQ(vo.size(), 1u);
+  EXPECT_NEAR(vo[0].T_T_C.rotation().norm(), 1.0, 1e-15);
+  EXPECT_EQ(vo[0].camera, 1);
+}
+
+struct FileCase {
+  const char* name;
+  std::string file;  // relative to the dataset
+  std::string text;
+  std::string expected;  // after "<dir>/<file>"
+};
+
+TEST(AslDataset, MalformedStreamsNameFileAndLine) {
+  const std::string imu = std::string(kImuHeader) + "\n";
+  const std::string vo = std::string(kVoHeader) + "\n";
+  const std::vector<FileCase> cases = {
+      {"unsorted imu", "imu0/data.csv", imu + "1000,0,0,0,0,0,9.8\n900,0,0,0,0,0,9.8\n",
+       ":3: timestamp 900 is earlier than 1000 on line 2"},
+      {"duplicate imu", "imu0/data.csv", imu + "1000,0,0,0,0,0,9.8\n1000,0,0,0,0,0,9.8\n",
+       ":3: duplicate timestamp 1000 (also on line 2)"},
+      {"nan imu", "imu0/data.csv", imu + "1000,0,0,0,nan,0,9.8\n",
+       ":2: column 5 (a_RS_S_x): 'nan' is not finite"},
+      {"short imu row", "imu0/data.csv", imu + "1000,0,0,0,0,9.8\n",
+       ":2: expected 7 fields, found 6 \u2014 every data row must follow the layout "
+       "'timestamp [ns],w_RS_S_x,"},
+      {"float timestamp", "imu0/data.csv", imu + "1000.5,0,0,0,0,0,9.8\n",
+       ":2: column 1 (timestamp [ns]): '1000.5' is not an integer"},
+      {"trailing garbage", "vo0/data.csv", vo + "1000,0,0,0.5m,1,0,0,0\n",
+       ":2: column 4 (p_TC_z [m]): '0.5m' is not a number"},
+      {"non-unit quaternion", "vo0/data.csv", vo + "1000,0,0,0,1,0,0,0\n2000,0,0,0,2,0,0,0\n",
+       ":3: column 5 (q_TC_w) to column 8 (q_TC_z): quaternion norm is 2, not 1"},
+      {"unsorted vo1", "vo1/data.csv", vo + "2000,0,0,0,1,0,0,0\n\n# note\n1000,0,0,0,1,0,0,0\n",
+       ":5: timestamp 1000 is earlier than 2000 on line 2"},
+      {"ground truth columns", "state_groundtruth_estimate0/data.csv",
+       std::string(kGroundTruthHeader) + "\n1000,0,0,0,1,0,0,0,0,0,0,0,0,0,0,0\n",
+       ":2: expected 17 fields, found 16"},
+      {"missing image", "cam0/data.csv", std::string(kImageHeader) + "\n1000,1000.png\n",
+       ":2: image "},
+      {"image outside data/", "cam1/data.csv", std::string(kImageHeader) + "\n1000,../x.png\n",
+       ":2: column 2 (filename): '../x.png' is not inside data/"},
+  };
+  for (const FileCase& c : cases) {
+    SCOPED_TRACE(c.name);
+    const auto dir = dualspec::testing::ScratchDir("asl");
+    WriteText(dir / "sensors.yaml", kSensorsYaml);
+    WriteText(dir / "imu0" / "data.csv", imu);
+    WriteText(dir / c.file, c.text);
+    const std::string msg = ErrorMessage([&] { ReadAslDataset(dir); });
+    EXPECT_CONTAINS(msg, (dir / c.file).string() + c.expected);
+  }
+}
+
+TEST(AslDataset, MalformedSensorsYamlNamesKeyAndLine) {
+  struct Case {
+    std::string from, to, line_of, expected;
+  };
+  const std::vector<Case> cases = {
+      {"  gyroscope_random_walk: 1.9393e-05\n", "", "imu0:",
+       "imu0: missing key 'gyroscope_random_walk' \u2014 add gyroscope_random_walk: "
+       "<rad/s^2/sqrt(Hz)>"},
+      {"gravity_T: [0.0, 0.0, -9.81]\n", "", "imu0:", "missing key 'gravity_T'"},
+      {"imu0:", "imu1:", "imu1:", "missing key 'imu0'"},
+      {"gravity_T: [0.0, 0.0, -9.81]", "gravity_T: [0.0, -9.81]", "gravity_T",
+       "gravity_T: expected 3 numbers, found 2"},
+      {"update_rate: 200.0", "update_rate: 0", "update_rate", "imu0.update_rate: must be positive"},
+      {"accelerometer_random_walk: 3.0000e-3", "accelerometer_random_walk: -3.0e-3",
+       "accelerometer_random_walk", "imu0.accelerometer_random_walk: must not be negative"},
+      {"gyroscope_noise_density: 1.6968e-04", "gyroscope_noise_density: .nan",
+       "gyroscope_noise_density", "imu0.gyroscope_noise_density: '.nan' is not finite"},
+      {"  name: thermal\n", "", "cam1:", "cam1: missing key 'name'"},
+      {"  vo_sigma_rotation: 0.005\n", "", "cam0:", "cam0: missing key 'vo_sigma_rotation'"},
+      {"vo_sigma_position: [0.01, 0.02]", "vo_sigma_position: 0.01", "vo_sigma_position",
+       "cam0.vo_sigma_position: expected a list, found a single value '0.01'"},
+      {"vo_sigma_position: [0.01, 0.02]", "vo_sigma_position: [0.01]", "vo_sigma_position",
+       "cam0.vo_sigma_position: expected 2 values [base, per_metre], found 1"},
+      {"vo_sigma_position: [0.01, 0.02]", "vo_sigma_position: [0, 0]", "vo_sigma_position",
+       "cam0.vo_sigma_position: base and per_metre must be >= 0 and not both 0"},
+      {"[[0, -1, 0, 0.05], [1, 0, 0, 0.01], [0, 0, 1, -0.02], [0, 0, 0, 1]]",
+       "[[0, -1, 0, 0.05], [1, 0, 0, 0.01], [0, 0, 1, -0.02]]", "T_imu_cam",
+       "cam0.T_imu_cam: expected 4 rows, found 3"},
+      {"[[0, -1, 0, 0.05], [1, 0, 0, 0.01]", "[[0, -1, 0, 0.05], [1, 0.5, 0, 0.01]", "T_imu_cam",
+       "cam0.T_imu_cam: rotation block is not orthonormal"},
+      {"  - [0.0, 0.0, 1.0, 0.0]\n", "  - [0.0, 0.0, 1.0, zero]\n", "zero",
+       "cam1.T_imu_cam[2][3]: 'zero' is not a number"},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.expected);
+    const auto dir = dualspec::testing::ScratchDir("asl");
+    const std::string text = Replace(kSensorsYaml, c.from, c.to);
+    WriteText(dir / "sensors.yaml", text);
+    WriteText(dir / "imu0" / "data.csv", std::string(kImuHeader) + "\n");
+    const std::string msg = ErrorMessage([&] { ReadAslDataset(dir); });
+    EXPECT_CONTAINS(msg, (dir / "sensors.yaml").string() + ":" +
+                             std::to_string(LineOf(text, c.line_of)) + ": " + c.expected);
+  }
+}
+
+TEST(AslDataset, MissingPiecesAreReported) {
+  const auto dir = dualspec::testing::ScratchDir("asl");
+  EXPECT_CONTAINS(ErrorMessage([&] { ReadAslDataset(dir / "nope"); }),
+                  (dir / "nope").string() + ": dataset directory not found");
+  EXPECT_CONTAINS(ErrorMessage([&] { ReadAslDataset(dir); }),
+                  (dir / "sensors.yaml").string() + ": file not found");
+  WriteText(dir / "sensors.yaml", kSensorsYaml);
+  const std::string msg = ErrorMessage([&] { ReadAslDataset(dir); });
+  EXPECT_CONTAINS(msg, (dir / "imu0" / "data.csv").string() + ": IMU stream not found");
+  EXPECT_CONTAINS(msg, kImuHeader);
+
+  // VO rows need the camera's extrinsics and noise.
+  WriteText(dir / "imu0" / "data.csv", std::string(kImuHeader) + "\n");
+  const std::string no_cam1 = Replace(kSensorsYaml, "cam1:", "unused_cam1:");
+  WriteText(dir / "sensors.yaml", no_cam1);
+  WriteText(dir / "vo1" / "data.csv", std::string(kVoHeader) + "\n1,0,0,0,1,0,0,0\n");
+  EXPECT_CONTAINS(ErrorMessage([&] { ReadAslDataset(dir); }),
+                  (dir / "sensors.yaml").string() +
+                      ": vo1/data.csv has 1 rows but there is no cam1 section \u2014 add cam1");
+}
+
+TEST(AslDataset, FailedWriteWritesNothing) {
+  const auto dir = dualspec::testing::ScratchDir("asl");
+  AslDataset d = MakeDataset();
+  d.ground_truth->back().b_a.z() = std::numeric_limits<double>::infinity();
+  EXPECT_CONTAINS(ErrorMessage<OutputError>([&] { WriteAslDataset(dir / "ds", d); }),
+                  (dir / "ds" / "state_groundtruth_estimate0" / "data.csv").string() +
+                      ":51: refusing to write the non-finite value inf");
+  EXPECT_TRUE(ListDir(dir).empty()) << "not even the directory";
+
+  d = MakeDataset();
+  d.sensors.cams[0].reset();
+  EXPECT_CONTAINS(ErrorMessage<OutputError>([&] { WriteAslDataset(dir / "ds", d); }),
+                  "refusing to write vo0 without a cam0 section");
+  d = MakeDataset();
+  d.sensors.imu.gyroscope_random_walk = -1.0;
+  EXPECT_CONTAINS(ErrorMessage<OutputError>([&] { WriteAslDataset(dir / "ds", d); }),
+                  "refusing to write imu0: gyroscope_random_walk must be finite and non-negative");
+  d = MakeDataset();
+  d.sensors.cams[1]->vo_sigma_rotation = 0.0;
+  EXPECT_CONTAINS(ErrorMessage<OutputError>([&] { WriteAslDataset(dir / "ds", d); }),
+                  "refusing to write cam1: vo_sigma_rotation must be > 0");
+  d = MakeDataset();
+  std::swap(d.imu[3], d.imu[4]);
+  EXPECT_CONTAINS(ErrorMessage<OutputError>([&] { WriteAslDataset(dir / "ds", d); }),
+                  (dir / "ds" / "imu0" / "data.csv").string() + ":6: refusing to write timestamp");
+  EXPECT_TRUE(ListDir(dir).empty());
+}
+
+TEST(AslDataset, Summary) {
+  const AslDataset d = MakeDataset();
+  const std::vector<StreamSummary> summaries = SummarizeAslDataset(d);
+  ASSERT_EQ(summaries.size(), 5u);
+  EXPECT_EQ(summaries[0].name, "imu0");
+  EXPECT_EQ(summaries[0].count, 201u);
+  EXPECT_EQ(summaries[0].first_ns, kT0);
+  EXPECT_EQ(summaries[0].last_ns, kT0 + 1000000000LL);
+  EXPECT_NEAR(summaries[0].mean_rate_hz, 200.0, 1e-9);
+  EXPECT_EQ(summaries[0].max_gap_ns, 5000000);
+  EXPECT_EQ(summaries[1].name, "vo0");
+  EXPECT_EQ(summaries[1].count, 20u);
+  EXPECT_NEAR(summaries[1].mean_rate_hz, 20.0, 1e-9);
+  EXPECT_EQ(summaries[2].name, "vo1");
+  EXPECT_EQ(summaries[2].count, 0u);
+  EXPECT_EQ(summaries[3].name, "state_groundtruth_estimate0");
+  EXPECT_EQ(summaries[4].name, "cam0");
+  EXPECT_EQ(FormatStreamSummary(summaries[0]),
+            "imu0: 201 rows, 1403636579.758555392 s to 1403636580.758555392 s (1.000 s), mean "
+            "200.00 Hz, largest gap 0.005 s");
+  EXPECT_EQ(FormatStreamSummary(summaries[2]), "vo1: empty");
+}
+
+}  // namespace
+}  // namespace dualspec::io

@@ -1,0 +1,86 @@
+// The shared YAML helpers: quoting, refusal of non-finite values, strings surviving a round trip.
+#include "estimation/io/yaml_util.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "tests/io/io_test_util.h"
+#include "tests/test_support.h"
+
+namespace dualspec::io {
+namespace {
+
+using testing::ErrorMessage;
+using testing::ListDir;
+
+TEST(YamlUtil, QuotesOnlyWhatAYaml11ReaderWouldMisread) {
+  EXPECT_EQ(YamlQuoteIfNeeded("visible"), "visible");
+  EXPECT_EQ(YamlQuoteIfNeeded("/cam0/image_raw"), "/cam0/image_raw");
+  EXPECT_EQ(YamlQuoteIfNeeded("yes"), "\"yes\"");  // a bool in YAML 1.1
+  EXPECT_EQ(YamlQuoteIfNeeded("Off"), "\"Off\"");
+  EXPECT_EQ(YamlQuoteIfNeeded("1.5"), "\"1.5\"");
+  EXPECT_EQ(YamlQuoteIfNeeded("a: b"), "\"a: b\"");
+  EXPECT_EQ(YamlQuoteIfNeeded(""), "\"\"");
+  EXPECT_EQ(YamlQuoteIfNeeded("say \"hi\"\n"), "\"say \\\"hi\\\"\\x0A\"");
+}
+
+TEST(YamlUtil, StringsSurviveARoundTrip) {
+  const auto dir = dualspec::testing::ScratchDir("yaml");
+  const std::vector<std::string> values = {
+      "visible", "yes", "1.5", "a: b", "#x", "[1]", "say \"hi\"", "back\\slash", "thermal camera"};
+  YamlWriter writer(dir / "s.yaml");
+  for (size_t i = 0; i < values.size(); ++i) writer.String(0, "k" + std::to_string(i), values[i]);
+  writer.Commit();
+  const YamlNode root = YamlNode::LoadFile(dir / "s.yaml");
+  for (size_t i = 0; i < values.size(); ++i)
+    EXPECT_EQ(root.Get("k" + std::to_string(i), "").AsString(), values[i]);
+}
+
+TEST(YamlUtil, NestedLayoutAndNumbers) {
+  const auto dir = dualspec::testing::ScratchDir("yaml");
+  YamlWriter writer(dir / "n.yaml");
+  writer.Comment("two\nlines")
+      .Key(0, "outer")
+      .Number(1, "x", 1e-5)
+      .Integers(1, "size", {640, 512})
+      .Matrix(1, "m", Eigen::Matrix2d::Identity());
+  EXPECT_EQ(writer.text(),
+            "# two\n# lines\nouter:\n  x: 1.0e-05\n  size: [640, 512]\n  m:\n  - [1.0, 0.0]\n"
+            "  - [0.0, 1.0]\n");
+  writer.Commit();
+  const YamlNode outer = YamlNode::LoadFile(dir / "n.yaml").Get("outer", "");
+  EXPECT_EQ(outer.Get("x", "").AsDouble(), 1e-5);
+  EXPECT_EQ(outer.Get("size", "").AsInt64s(2), (std::vector<int64_t>{640, 512}));
+  EXPECT_EQ(outer.Keys(), (std::vector<std::string>{"x", "size", "m"}));
+}
+
+TEST(YamlUtil, WriterRefusesNonFiniteValuesAndBadKeys) {
+  const auto dir = dualspec::testing::ScratchDir("yaml");
+  EXPECT_CONTAINS(ErrorMessage<OutputError>(
+                      [&] { YamlWriter(dir / "a.yaml").Number(0, "sigma", std::nan("")); }),
+                  "sigma: refusing to write the non-finite value nan");
+  EXPECT_CONTAINS(ErrorMessage<OutputError>([&] {
+                    YamlWriter(dir / "a.yaml").Numbers(0, "v", {1.0, INFINITY});
+                  }),
+                  "v: refusing to write the non-finite value inf");
+  EXPECT_CONTAINS(
+      ErrorMessage<OutputError>([&] { YamlWriter(dir / "a.yaml").Number(0, "a b", 1.0); }),
+      "refusing to write the key 'a b'");
+  EXPECT_TRUE(ListDir(dir).empty());
+}
+
+TEST(YamlUtil, KindMismatchMessages) {
+  const YamlNode root = YamlNode::LoadString("a: [1, 2]\nb: text\nc:\n", "x.yaml");
+  EXPECT_CONTAINS(ErrorMessage([&] { root.Get("a", "").AsDouble(); }),
+                  "x.yaml:1: a: expected a number, found a list");
+  EXPECT_CONTAINS(ErrorMessage([&] { root.Get("b", "").AsDoubles(); }),
+                  "x.yaml:2: b: expected a list, found a single value 'text'");
+  EXPECT_CONTAINS(ErrorMessage([&] { root.Get("c", "").AsString(); }),
+                  "x.yaml:3: c: expected a text value, found an empty value");
+  EXPECT_CONTAINS(ErrorMessage([&] { root.Get("d", "add d: 1"); }),
+                  "x.yaml:1: missing key 'd' \u2014 add d: 1");
+}
+
+}  // namespace
+}  // namespace dualspec::io
