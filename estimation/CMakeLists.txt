@@ -9,3 +9,11 @@ dualspec_library(io SOURCES ${DUALSPEC_IO_SOURCES} DEPS dualspec::models yaml-cp
 # Synthetic motion and sensor signals (tests, demo, simulators).
 file(GLOB_RECURSE DUALSPEC_SIM_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/sim/*.cc)
 dualspec_library(sim SOURCES ${DUALSPEC_SIM_SOURCES} DEPS dualspec::models dualspec::io)
+
+# Estimators over the shared models: EKF (filter/), metrics (metrics/), smoothers (smoother/).
+file(GLOB_RECURSE DUALSPEC_ESTIMATION_SOURCES CONFIGURE_DEPENDS
+  ${CMAKE_CURRENT_SOURCE_DIR}/filter/*.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/metrics/*.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/smoother/*.cc)
+dualspec_library(estimation SOURCES ${DUALSPEC_ESTIMATION_SOURCES}
+  DEPS dualspec::models dualspec::io Ceres::ceres)

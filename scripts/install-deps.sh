@@ -8,6 +8,9 @@ packages=(
   libeigen3-dev libceres-dev libopencv-dev
   libgoogle-glog-dev libgflags-dev libyaml-cpp-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  # reports and plots (matplotlib), report rendering checks (headless Chromium), and the
+  # comparison against mrcal's calibration in the tests
+  python3 python3-numpy python3-matplotlib chromium mrcal
 )
 
 missing=()

@@ -13,7 +13,11 @@ function(dualspec_test_folder folder)
     target_include_directories(${target} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
     target_compile_definitions(${target} PRIVATE
       DUALSPEC_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-      DUALSPEC_BINARY_DIR="${PROJECT_BINARY_DIR}")
+      DUALSPEC_BINARY_DIR="${PROJECT_BINARY_DIR}"
+      DUALSPEC_TOOL="$<TARGET_FILE:dualspec>")
+    if(folder STREQUAL "apps")  # only these need the tool built first
+      add_dependencies(${target} dualspec)
+    endif()
     target_link_libraries(${target} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gtest_main)
     gtest_discover_tests(${target} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS ${folder})
   endforeach()
@@ -22,7 +26,14 @@ endfunction()
 dualspec_test_folder(models DEPS dualspec::models dualspec::sim Ceres::ceres ${OpenCV_LIBS})
 dualspec_test_folder(io DEPS dualspec::io dualspec::sim)
 dualspec_test_folder(sim DEPS dualspec::sim)
-dualspec_test_folder(apps DEPS dualspec::io)
+dualspec_test_folder(filter DEPS dualspec::estimation dualspec::sim)
+dualspec_test_folder(metrics DEPS dualspec::estimation dualspec::sim)
+dualspec_test_folder(smoother DEPS dualspec::estimation dualspec::sim)
+if(TARGET dualspec_calib)
+  dualspec_test_folder(calib DEPS dualspec::calib dualspec::sim)
+endif()
+# End-to-end tests of the dualspec tool run the built binary (DUALSPEC_TOOL).
+dualspec_test_folder(apps DEPS dualspec::io dualspec::sim)
 
 if(DUALSPEC_BUILD_BENCHMARKS)
   add_subdirectory(bench)

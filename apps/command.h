@@ -1,0 +1,36 @@
+// The subcommand table of the dualspec tool. Each command lives in its own apps/<name>_command.cc
+// and registers itself with DUALSPEC_REGISTER_COMMAND; main.cc dispatches and prints help.
+#pragma once
+
+#include <functional>
+#include <string>
+#include <vector>
+
+namespace dualspec::app {
+
+struct Command {
+  std::string name;
+  std::string summary;             ///< one line for `dualspec help`
+  std::string usage;               ///< "dualspec <name> --flag VALUE ..." and a short description
+  std::vector<std::string> flags;  ///< gflags names this command reads, for `<name> --help`
+  std::function<int()> run;        ///< runs after flags are parsed; returns the exit code
+};
+
+/// Exit codes shared by every command.
+enum ExitCode : int {
+  kExitOk = 0,
+  kExitFailure = 1,     ///< the job ran but did not succeed (e.g. a check failed)
+  kExitBadInput = 2,    ///< unreadable or invalid input; nothing was written
+  kExitUsage = 64,      ///< wrong command line
+};
+
+std::vector<Command>& CommandRegistry();
+
+struct CommandRegistrar {
+  explicit CommandRegistrar(Command command) { CommandRegistry().push_back(std::move(command)); }
+};
+
+#define DUALSPEC_REGISTER_COMMAND(var, ...) \
+  static const ::dualspec::app::CommandRegistrar var##_registrar(::dualspec::app::Command{__VA_ARGS__})
+
+}  // namespace dualspec::app

@@ -1,0 +1,5 @@
+#include "apps/common_flags.h"
+
+DEFINE_string(out, "", "output folder (created; files in it are written atomically)");
+DEFINE_string(dataset, "", "dataset folder in the ASL/EuRoC layout (docs/formats.md)");
+DEFINE_uint64(seed, 1, "random seed of generated data");

@@ -1,0 +1,106 @@
+// dualspec: one tool, many commands. `dualspec help` lists them; `dualspec <command> --help`
+// shows a command's flags.
+#include <gflags/gflags.h>
+#include <glog/logging.h>
+
+#include <algorithm>
+#include <cstring>
+#include <exception>
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include "apps/command.h"
+#include "estimation/io/error.h"
+
+namespace dualspec::app {
+namespace {
+
+void PrintOverview() {
+  std::cout << "dualspec: visible + thermal camera rig calibration and relative navigation\n\n"
+               "usage: dualspec <command> [--flag=value ...]\n\ncommands:\n";
+  std::vector<const Command*> sorted;
+  for (const Command& c : CommandRegistry()) sorted.push_back(&c);
+  std::sort(sorted.begin(), sorted.end(),
+            [](const Command* a, const Command* b) { return a->name < b->name; });
+  std::cout << "  " << "help" << std::string(18 - 4, ' ') << "this list\n";
+  for (const Command* c : sorted)
+    std::cout << "  " << c->name << std::string(c->name.size() < 18 ? 18 - c->name.size() : 1, ' ')
+              << c->summary << "\n";
+  std::cout << "\n`dualspec <command> --help` shows a command's flags.\n";
+}
+
+void PrintCommandHelp(const Command& command) {
+  std::cout << command.usage << "\n\nflags:\n";
+  for (const std::string& name : command.flags) {
+    gflags::CommandLineFlagInfo info;
+    if (!gflags::GetCommandLineFlagInfo(name.c_str(), &info)) continue;
+    std::cout << "  --" << info.name << " (" << info.type << ", default \"" << info.default_value
+              << "\")\n      " << info.description << "\n";
+  }
+}
+
+const Command* FindCommand(const std::string& name) {
+  for (const Command& c : CommandRegistry())
+    if (c.name == name) return &c;
+  return nullptr;
+}
+
+}  // namespace
+
+std::vector<Command>& CommandRegistry() {
+  static std::vector<Command> registry;
+  return registry;
+}
+
+}  // namespace dualspec::app
+
+int main(int argc, char** argv) {
+  using namespace dualspec::app;
+  if (argc < 2 || std::strcmp(argv[1], "help") == 0 || std::strcmp(argv[1], "--help") == 0 ||
+      std::strcmp(argv[1], "-h") == 0) {
+    if (argc >= 3 && FindCommand(argv[2])) {
+      PrintCommandHelp(*FindCommand(argv[2]));
+      return kExitOk;
+    }
+    PrintOverview();
+    return argc < 2 ? kExitUsage : kExitOk;
+  }
+  const Command* command = FindCommand(argv[1]);
+  if (!command) {
+    std::cerr << "dualspec: unknown command '" << argv[1] << "'. Run `dualspec help`.\n";
+    return kExitUsage;
+  }
+  // A command's own --help, before gflags would print every flag of the binary.
+  for (int i = 2; i < argc; ++i) {
+    if (std::strcmp(argv[i], "--help") == 0 || std::strcmp(argv[i], "-h") == 0 ||
+        std::strcmp(argv[i], "-help") == 0) {
+      PrintCommandHelp(*command);
+      return kExitOk;
+    }
+  }
+  // Drop the command name so gflags sees only flags; anything left over is an error.
+  std::vector<char*> args{argv[0]};
+  for (int i = 2; i < argc; ++i) args.push_back(argv[i]);
+  int flag_argc = static_cast<int>(args.size());
+  char** flag_argv = args.data();
+  gflags::SetUsageMessage(command->usage);
+  FLAGS_logtostderr = true;
+  gflags::ParseCommandLineFlags(&flag_argc, &flag_argv, /*remove_flags=*/true);
+  if (flag_argc > 1) {
+    std::cerr << "dualspec " << command->name << ": unexpected argument '" << flag_argv[1]
+              << "'. Flags are written --name=value; see `dualspec " << command->name
+              << " --help`.\n";
+    return kExitUsage;
+  }
+  google::InitGoogleLogging(argv[0]);
+  try {
+    return command->run();
+  } catch (const dualspec::io::InputError& e) {
+    std::cerr << "dualspec " << command->name << ": error: " << e.what() << "\n";
+    return kExitBadInput;
+  } catch (const std::exception& e) {
+    std::cerr << "dualspec " << command->name << ": error: " << e.what() << "\n";
+    return kExitFailure;
+  }
+}

@@ -1,0 +1,92 @@
+// dualspec validate: reads a file or dataset through the validating readers and prints what it
+// holds, or the first problem with file and line.
+#include <gflags/gflags.h>
+
+#include <iomanip>
+#include <iostream>
+#include <sstream>
+
+#include "apps/command.h"
+#include "apps/common_flags.h"
+#include "estimation/io/asl_dataset.h"
+#include "estimation/io/board.h"
+#include "estimation/io/camchain.h"
+#include "estimation/io/tum.h"
+
+DEFINE_string(camchain, "", "camchain.yaml to check (Kalibr layout)");
+DEFINE_string(board, "", "board.yaml to check");
+DEFINE_string(tum, "", "TUM trajectory file to check");
+
+namespace dualspec::app {
+namespace {
+
+std::string ModelName(const CameraIntrinsics& c) {
+  if (c.model == CameraModelType::kPinholeEquidistant) return "pinhole-equidistant";
+  return c.params.size() == 9 ? "pinhole-radtan5" : "pinhole-radtan4";
+}
+
+void PrintCamchain(const std::string& path) {
+  const io::Camchain chain = io::ReadCamchain(path);
+  std::cout << path << ": " << chain.rig.cameras.size() << " camera(s)\n";
+  for (size_t i = 0; i < chain.rig.cameras.size(); ++i) {
+    const CameraIntrinsics& c = chain.rig.cameras[i];
+    std::cout << "  cam" << i << ": " << ModelName(c) << " " << c.width << "x" << c.height
+              << ", fx=" << c.params[0] << " fy=" << c.params[1] << " cx=" << c.params[2]
+              << " cy=" << c.params[3] << "\n";
+    if (i > 0) {
+      const auto [angle, distance] = PoseDistance(SE3d(), chain.rig.T_Ci_C0[i]);
+      std::cout << "        T_C" << i << "_C0: rotation " << angle * 180.0 / M_PI << " deg, baseline "
+                << distance * 1000.0 << " mm\n";
+    }
+  }
+}
+
+int Run() {
+  int checked = 0;
+  if (!FLAGS_dataset.empty()) {
+    const io::AslDataset dataset = io::ReadAslDataset(FLAGS_dataset);
+    std::cout << FLAGS_dataset << ": valid ASL dataset\n";
+    for (const io::StreamSummary& s : io::SummarizeAslDataset(dataset))
+      std::cout << "  " << io::FormatStreamSummary(s) << "\n";
+    ++checked;
+  }
+  if (!FLAGS_camchain.empty()) {
+    PrintCamchain(FLAGS_camchain);
+    ++checked;
+  }
+  if (!FLAGS_board.empty()) {
+    const CheckerboardSpec board = io::ReadBoard(FLAGS_board);
+    std::cout << FLAGS_board << ": checkerboard " << board.cols << "x" << board.rows
+              << " inner corners, " << board.square_size * 1000.0 << " mm squares"
+              << (board.IsSymmetricUnder180()
+                      ? " (symmetric under a 180 degree turn: prefer an odd count on one axis)"
+                      : "")
+              << "\n";
+    ++checked;
+  }
+  if (!FLAGS_tum.empty()) {
+    const std::vector<io::StampedPose> poses = io::ReadTum(FLAGS_tum);
+    std::cout << FLAGS_tum << ": " << poses.size() << " poses";
+    if (!poses.empty())
+      std::cout << std::fixed << std::setprecision(3) << ", "
+                << 1e-9 * static_cast<double>(poses.back().t_ns - poses.front().t_ns) << " s";
+    std::cout << "\n";
+    ++checked;
+  }
+  if (checked == 0) {
+    std::cerr << "dualspec validate: nothing to check; give --dataset, --camchain, --board or "
+                 "--tum\n";
+    return kExitUsage;
+  }
+  return kExitOk;
+}
+
+}  // namespace
+
+DUALSPEC_REGISTER_COMMAND(validate, "validate", "check a dataset, camchain, board.yaml or TUM file",
+                          "dualspec validate [--dataset DS] [--camchain FILE] [--board FILE] "
+                          "[--tum FILE]\n\nReads each input through the validating readers and "
+                          "prints a summary, or the first problem with file and line (exit 2).",
+                          {"dataset", "camchain", "board", "tum"}, Run);
+
+}  // namespace dualspec::app
