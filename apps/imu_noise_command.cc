@@ -1,0 +1,292 @@
+// dualspec imu-noise: the IMU's noise figures from a static log by the Allan deviation
+// (docs/imu-noise.md): OUT/imu_noise.yaml (Kalibr imu.yaml keys), OUT/allan.csv and OUT/allan.png.
+#include <gflags/gflags.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <climits>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <iostream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "apps/command.h"
+#include "apps/common_flags.h"
+#include "estimation/io/asl_dataset.h"
+#include "estimation/io/csv.h"
+#include "estimation/io/numbers.h"
+#include "estimation/io/yaml_util.h"
+#include "estimation/metrics/allan_deviation.h"
+
+DEFINE_string(imu, "",
+              "static IMU log: an imu0/data.csv in the EuRoC layout, or a dataset folder holding "
+              "one");
+DEFINE_string(plot_script, "",
+              "plot_allan.py to use (default: found beside the tool or in the source tree)");
+
+extern char** environ;
+
+namespace dualspec::app {
+namespace {
+
+namespace fs = std::filesystem;
+
+// Exit code of plot_allan.py when matplotlib cannot be imported.
+constexpr int kNoMatplotlib = 3;
+
+const char* const kAxisNames[6] = {"gx", "gy", "gz", "ax", "ay", "az"};
+
+int Usage(const std::string& problem) {
+  std::cerr << "dualspec imu-noise: " << problem << ". See `dualspec imu-noise --help`.\n";
+  return kExitUsage;
+}
+
+// The mean of the per-axis fits of one sensor (axes first..first+2), as one model line.
+AllanNoiseFit MeanFit(const ImuAllanAnalysis& a, int first) {
+  AllanNoiseFit mean;
+  for (int axis = first; axis < first + 3; ++axis) {
+    mean.white_noise_density += a.fits[axis].white_noise_density / 3.0;
+    mean.random_walk += a.fits[axis].random_walk / 3.0;
+    mean.flicker_floor += a.fits[axis].flicker_floor / 3.0;
+    mean.bias_instability += a.fits[axis].bias_instability / 3.0;
+  }
+  return mean;
+}
+
+io::YamlWriter FormatNoiseYaml(const fs::path& file, const fs::path& imu_file,
+                               const ImuAllanAnalysis& a) {
+  const ImuNoiseParams kalibr = a.KalibrFigures();
+  io::YamlWriter yaml(file);
+  yaml.Comment("IMU noise from the Allan deviation of " + imu_file.string() + " (" +
+               io::FormatDouble(std::round(a.duration_s * 1000.0) / 1000.0) + " s, " +
+               std::to_string(a.samples) + " samples): dualspec imu-noise, docs/imu-noise.md.");
+  yaml.Comment(
+      "Kalibr imu.yaml keys; each figure is the mean of the sensor's three axes. Kalibr users\n"
+      "often inflate these (e.g. x2 to x10) to cover unmodelled effects.");
+  yaml.String(0, "rostopic", "/imu0");
+  yaml.Number(0, "update_rate", kalibr.update_rate_hz);
+  yaml.Number(0, "accelerometer_noise_density", kalibr.accelerometer_noise_density);
+  yaml.Number(0, "accelerometer_random_walk", kalibr.accelerometer_random_walk);
+  yaml.Number(0, "gyroscope_noise_density", kalibr.gyroscope_noise_density);
+  yaml.Number(0, "gyroscope_random_walk", kalibr.gyroscope_random_walk);
+  yaml.Comment("Beyond Kalibr: bias instability (flat minimum / 0.664) and the per-axis figures.");
+  yaml.Number(0, "gyroscope_bias_instability", a.GyroBiasInstability());
+  yaml.Number(0, "accelerometer_bias_instability", a.AccelBiasInstability());
+  yaml.Key(0, "per_axis");
+  for (int sensor = 0; sensor < 2; ++sensor) {
+    const int first = 3 * sensor;
+    const std::string prefix = sensor == 0 ? "gyroscope" : "accelerometer";
+    std::vector<double> n, k, b, tau_min, tau_cross;
+    std::vector<int64_t> resolved;
+    for (int axis = first; axis < first + 3; ++axis) {
+      n.push_back(a.fits[axis].white_noise_density);
+      k.push_back(a.fits[axis].random_walk);
+      b.push_back(a.fits[axis].bias_instability);
+      tau_min.push_back(a.fits[axis].tau_at_minimum_s);
+      // Infinite when no random walk was found: written as 0.
+      tau_cross.push_back(std::isfinite(a.fits[axis].tau_crossover_s) ? a.fits[axis].tau_crossover_s
+                                                                      : 0.0);
+      resolved.push_back(a.fits[axis].random_walk_resolved ? 1 : 0);
+    }
+    yaml.Numbers(1, prefix + "_noise_density", n);
+    yaml.Numbers(1, prefix + "_random_walk", k);
+    yaml.Numbers(1, prefix + "_bias_instability", b);
+    yaml.Numbers(1, prefix + "_tau_at_minimum", tau_min);
+    yaml.Numbers(1, prefix + "_tau_crossover", tau_cross);
+    yaml.Integers(1, prefix + "_random_walk_resolved", resolved);
+  }
+  return yaml;
+}
+
+io::CsvWriter FormatAllanCsv(const fs::path& file, const ImuAllanAnalysis& a) {
+  io::CsvWriter csv(file,
+                    "#tau [s],clusters,sigma_gx,sigma_gy,sigma_gz [rad s^-1],sigma_ax,sigma_ay,"
+                    "sigma_az [m s^-2],relative_uncertainty,model_gyro [rad s^-1],"
+                    "model_accel [m s^-2]");
+  const AllanNoiseFit gyro = MeanFit(a, 0), accel = MeanFit(a, 3);
+  const AllanCurve& reference = a.curves[0];  // every axis has the same taus
+  for (size_t j = 0; j < reference.tau_s.size(); ++j) {
+    const double tau = reference.tau_s[j];
+    csv.Double(tau).Int(static_cast<int64_t>(a.samples) / reference.cluster_size[j]);
+    for (int axis = 0; axis < 6; ++axis) csv.Double(a.curves[axis].deviation[j]);
+    csv.Double(reference.relative_uncertainty[j])
+        .Double(gyro.ModelDeviation(tau))
+        .Double(accel.ModelDeviation(tau));
+    csv.EndRow();
+  }
+  return csv;
+}
+
+// plot_allan.py: the flag, $DUALSPEC_SCRIPTS_DIR, an installed copy beside the tool, the source
+// tree above the tool's folder (build trees), or the source tree this file was compiled from.
+fs::path FindPlotScript() {
+  if (!FLAGS_plot_script.empty()) return FLAGS_plot_script;
+  std::vector<fs::path> candidates;
+  if (const char* dir = std::getenv("DUALSPEC_SCRIPTS_DIR")) candidates.push_back(fs::path(dir));
+  std::error_code ec;
+  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  if (!ec) {
+    candidates.push_back(exe.parent_path().parent_path() / "share" / "dualspec");
+    for (fs::path dir = exe.parent_path(); !dir.empty() && dir != dir.root_path();
+         dir = dir.parent_path())
+      candidates.push_back(dir / "scripts");
+  }
+  candidates.push_back(fs::path(__FILE__).parent_path().parent_path() / "scripts");
+  for (const fs::path& dir : candidates) {
+    const fs::path script = dir / "plot_allan.py";
+    if (fs::is_regular_file(script, ec)) return script;
+  }
+  return {};
+}
+
+std::string Arg(double value) { return io::FormatDouble(value); }
+
+// Runs `python` on args (args[0] is replaced); the exit status, or -1 with `error` set when it
+// cannot be started.
+int RunPython(const std::string& python, std::vector<std::string> args, int* error) {
+  args[0] = python;
+  std::vector<char*> argv;
+  for (std::string& s : args) argv.push_back(s.data());
+  argv.push_back(nullptr);
+  std::cout.flush();
+  pid_t pid = 0;
+  *error = posix_spawnp(&pid, python.c_str(), nullptr, nullptr, argv.data(), environ);
+  if (*error != 0) return -1;
+  int status = 0;
+  while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
+  return WIFEXITED(status) ? WEXITSTATUS(status)
+                           : 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0);
+}
+
+// Runs plot_allan.py into a temporary file and renames it onto `png`; says why when it cannot
+// (no python3, no matplotlib, no script), without failing the command. Interpreters tried in
+// order: $DUALSPEC_PYTHON, python3 on the PATH, /usr/bin/python3 (Debian's python3-matplotlib
+// lives there, while a pyenv or venv python3 may come first on the PATH without it).
+void Plot(const fs::path& csv, const fs::path& png, const ImuAllanAnalysis& a) {
+  const fs::path script = FindPlotScript();
+  if (script.empty()) {
+    std::cout << "  plot skipped: plot_allan.py not found (give --plot_script)\n";
+    return;
+  }
+  const fs::path partial = png.parent_path() / "allan.partial.png";
+  const AllanNoiseFit gyro = MeanFit(a, 0), accel = MeanFit(a, 3);
+  const std::vector<std::string> args = {"",
+                                         script.string(),
+                                         "--csv",
+                                         csv.string(),
+                                         "--out",
+                                         partial.string(),
+                                         "--gyro",
+                                         Arg(gyro.white_noise_density),
+                                         Arg(gyro.random_walk),
+                                         Arg(gyro.bias_instability),
+                                         "--accel",
+                                         Arg(accel.white_noise_density),
+                                         Arg(accel.random_walk),
+                                         Arg(accel.bias_instability),
+                                         "--quiet-if-no-matplotlib"};
+  std::vector<std::string> pythons;
+  if (const char* env = std::getenv("DUALSPEC_PYTHON")) pythons.push_back(env);
+  pythons.push_back("python3");
+  pythons.push_back("/usr/bin/python3");
+  std::string why = "cannot run python3; install python3 and python3-matplotlib";
+  std::error_code ec;
+  for (const std::string& python : pythons) {
+    int error = 0;
+    const int status = RunPython(python, args, &error);
+    if (status == 0 && fs::exists(partial, ec)) {
+      fs::rename(partial, png, ec);
+      if (!ec) {
+        std::cout << "  " << png.string() << "\n";
+        return;
+      }
+      why = "cannot rename " + partial.string() + ": " + ec.message();
+      break;
+    }
+    fs::remove(partial, ec);
+    if (status == kNoMatplotlib) {
+      why = "matplotlib is not installed (apt-get install python3-matplotlib)";
+      continue;  // another interpreter may have it
+    }
+    if (status < 0) continue;  // this interpreter is absent
+    why = script.string() + " failed (exit " + std::to_string(status) + ")";
+    break;
+  }
+  std::cout << "  plot skipped: " << why << "; the numbers are written\n";
+}
+
+int Run() {
+  if (FLAGS_imu.empty()) return Usage("--imu is required (a static imu0/data.csv)");
+  if (FLAGS_out.empty()) return Usage("--out is required (the folder for the results)");
+  fs::path imu_file = FLAGS_imu;
+  std::error_code ec;
+  if (fs::is_directory(imu_file, ec)) imu_file = imu_file / "imu0" / "data.csv";
+  const fs::path out = FLAGS_out;
+  if (fs::exists(out, ec) && !fs::is_directory(out, ec))
+    return Usage("--out '" + out.string() + "' exists and is not a folder");
+  if (!FLAGS_plot_script.empty() && !fs::is_regular_file(FLAGS_plot_script, ec))
+    return Usage("--plot_script '" + FLAGS_plot_script + "' is not a file");
+
+  const std::vector<ImuSample> imu = io::ReadImuCsv(imu_file);  // InputError: exit 2
+  ImuAllanAnalysis analysis;
+  try {
+    analysis = AnalyzeImuNoise(imu);
+  } catch (const std::invalid_argument& e) {
+    std::cerr << "dualspec imu-noise: error: " << imu_file.string() << ": " << e.what() << "\n";
+    return kExitBadInput;
+  }
+  // Everything formatted before the first file is written.
+  io::YamlWriter yaml = FormatNoiseYaml(out / "imu_noise.yaml", imu_file, analysis);
+  io::CsvWriter csv = FormatAllanCsv(out / "allan.csv", analysis);
+  csv.Commit();
+  yaml.Commit();
+
+  const ImuNoiseParams kalibr = analysis.KalibrFigures();
+  std::printf("%s: %zu samples, %.1f s at %.2f Hz (%zu irregular intervals)\n",
+              imu_file.string().c_str(), analysis.samples, analysis.duration_s,
+              kalibr.update_rate_hz, analysis.irregular_intervals);
+  std::printf("  gyroscope_noise_density:     %.4g rad/s/sqrt(Hz)\n",
+              kalibr.gyroscope_noise_density);
+  std::printf("  gyroscope_random_walk:       %.4g rad/s^2/sqrt(Hz)\n",
+              kalibr.gyroscope_random_walk);
+  std::printf("  accelerometer_noise_density: %.4g m/s^2/sqrt(Hz)\n",
+              kalibr.accelerometer_noise_density);
+  std::printf("  accelerometer_random_walk:   %.4g m/s^3/sqrt(Hz)\n",
+              kalibr.accelerometer_random_walk);
+  std::printf("  bias instability: gyroscope %.3g rad/s, accelerometer %.3g m/s^2\n",
+              analysis.GyroBiasInstability(), analysis.AccelBiasInstability());
+  for (int axis = 0; axis < 6; ++axis) {
+    if (!analysis.fits[axis].random_walk_resolved)
+      std::printf(
+          "  warning: %s: the log is too short to show the +1/2 slope (random walk); "
+          "its random walk is poorly determined — record hours of static data\n",
+          kAxisNames[axis]);
+  }
+  std::printf("  %s\n  %s\n", (out / "imu_noise.yaml").string().c_str(),
+              (out / "allan.csv").string().c_str());
+  Plot(out / "allan.csv", out / "allan.png", analysis);
+  return kExitOk;
+}
+
+}  // namespace
+
+DUALSPEC_REGISTER_COMMAND(
+    imu_noise, "imu-noise", "IMU noise figures (Kalibr imu.yaml) from a static log, Allan method",
+    "dualspec imu-noise --imu FILE --out OUT\n\n"
+    "Computes the overlapping Allan deviation of each gyroscope and accelerometer axis of a "
+    "static IMU log (EuRoC imu0/data.csv; ideally hours long) and fits its white-noise (-1/2) "
+    "and random-walk (+1/2) slopes. Writes OUT/imu_noise.yaml (Kalibr's imu.yaml keys plus bias "
+    "instability and per-axis figures), OUT/allan.csv and OUT/allan.png (python3 + matplotlib; "
+    "skipped with a note when absent). See docs/imu-noise.md. `dualspec simulate --scenario "
+    "static` makes a synthetic log to try it on.",
+    {"imu", "out", "plot_script"}, Run);
+
+}  // namespace dualspec::app

@@ -1,0 +1,162 @@
+// `dualspec simulate` end to end: the built tool writes each scenario's dataset in the ASL
+// layout (read back through the validating reader), is deterministic per seed, and refuses bad
+// flags with a non-zero exit and no output folder.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "estimation/io/asl_dataset.h"
+#include "test_support.h"
+
+namespace dualspec {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct ToolRun {
+  int exit_code = -1;
+  std::string output;  // stdout and stderr
+};
+
+ToolRun RunTool(const std::string& args, const fs::path& log) {
+  const std::string command =
+      std::string(DUALSPEC_TOOL) + " " + args + " > '" + log.string() + "' 2>&1";
+  const int status = std::system(command.c_str());
+  ToolRun run;
+  run.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  std::ifstream in(log);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  run.output = ss.str();
+  return run;
+}
+
+std::string ReadFile(const fs::path& file) {
+  std::ifstream in(file, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+bool Contains(const std::string& text, const std::string& part) {
+  return text.find(part) != std::string::npos;
+}
+
+TEST(SimulateCommandTest, EachScenarioWritesAReadableDataset) {
+  const fs::path dir = testing::ScratchDir("scenarios");
+  for (const std::string scenario : {"nominal", "washout", "dark", "power_cycling"}) {
+    const fs::path out = dir / scenario;
+    const ToolRun run =
+        RunTool("simulate --scenario=" + scenario + " --seed=3 --out='" + out.string() + "'",
+                dir / (scenario + ".log"));
+    ASSERT_EQ(run.exit_code, 0) << run.output;
+    for (const char* file :
+         {"imu0/data.csv", "vo0/data.csv", "vo1/data.csv", "state_groundtruth_estimate0/data.csv",
+          "sensors.yaml", "sim_truth/vo0.csv", "sim_truth/vo1.csv", "sim_truth/scenario.yaml"})
+      EXPECT_TRUE(fs::is_regular_file(out / file)) << scenario << ": " << file;
+    const io::AslDataset dataset = io::ReadAslDataset(out);
+    EXPECT_EQ(dataset.imu.size(), 22001u) << scenario;
+    ASSERT_TRUE(dataset.ground_truth.has_value());
+    EXPECT_EQ(dataset.ground_truth->size(), 22001u);
+    // The summary names duration, every stream, dropouts and outliers.
+    EXPECT_TRUE(Contains(run.output, "scenario " + scenario)) << run.output;
+    EXPECT_TRUE(Contains(run.output, "110.000 s")) << run.output;
+    EXPECT_TRUE(Contains(run.output, "imu0: 22001 rows")) << run.output;
+    EXPECT_TRUE(Contains(run.output, "dropped")) << run.output;
+    EXPECT_TRUE(Contains(run.output, "outliers")) << run.output;
+    if (scenario == "dark") {
+      EXPECT_TRUE(dataset.vo[0].empty());
+      EXPECT_TRUE(Contains(run.output, "vo0: empty")) << run.output;
+    } else {
+      EXPECT_FALSE(dataset.vo[0].empty()) << scenario;
+    }
+    EXPECT_FALSE(dataset.vo[1].empty()) << scenario;
+  }
+}
+
+TEST(SimulateCommandTest, DeterministicPerSeed) {
+  const fs::path dir = testing::ScratchDir("seeds");
+  for (const char* name : {"a", "b", "c"}) {
+    const std::string seed = std::string(name) == "c" ? "8" : "7";
+    const ToolRun run = RunTool("simulate --scenario=power_cycling --seed=" + seed + " --out='" +
+                                    (dir / name).string() + "'",
+                                dir / (std::string(name) + ".log"));
+    ASSERT_EQ(run.exit_code, 0) << run.output;
+  }
+  for (const char* file : {"imu0/data.csv", "vo0/data.csv", "vo1/data.csv", "sensors.yaml",
+                           "state_groundtruth_estimate0/data.csv", "sim_truth/vo1.csv"}) {
+    const std::string a = ReadFile(dir / "a" / file);
+    ASSERT_FALSE(a.empty()) << file;
+    EXPECT_EQ(a, ReadFile(dir / "b" / file)) << file;
+  }
+  EXPECT_NE(ReadFile(dir / "a" / "imu0/data.csv"), ReadFile(dir / "c" / "imu0/data.csv"));
+  EXPECT_NE(ReadFile(dir / "a" / "vo0/data.csv"), ReadFile(dir / "c" / "vo0/data.csv"));
+}
+
+TEST(SimulateCommandTest, StaticWithDuration) {
+  const fs::path dir = testing::ScratchDir("static");
+  const ToolRun run = RunTool("simulate --scenario=static --duration=120 --gravity=0,0,0 --out='" +
+                                  (dir / "ds").string() + "'",
+                              dir / "log");
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  const io::AslDataset dataset = io::ReadAslDataset(dir / "ds");
+  EXPECT_EQ(dataset.imu.size(), 24001u);
+  EXPECT_EQ(dataset.sensors.gravity_T, Eigen::Vector3d::Zero());
+  // At rest in free fall the accelerometer reads its bias and noise only.
+  EXPECT_LT(dataset.imu[1000].accel.norm(), 0.5);
+  EXPECT_EQ(dataset.ground_truth->size(), 1201u);  // 10 Hz for static
+}
+
+TEST(SimulateCommandTest, BadFlagsExitNonZeroAndWriteNothing) {
+  const fs::path dir = testing::ScratchDir("bad");
+  const std::string out = "--out='" + (dir / "ds").string() + "'";
+  const struct {
+    std::string args;
+    int exit_code;  // -1: any non-zero
+    std::string message;
+  } cases[] = {
+      {"simulate --scenario=sunny " + out, 64, "unknown --scenario 'sunny'"},
+      {"simulate --scenario=nominal --duration=-1 " + out, 64, "--duration"},
+      {"simulate --scenario=nominal --duration=nan " + out, 64, "--duration"},
+      {"simulate --scenario=nominal --duration=1e9 " + out, 64, "duration must be"},
+      {"simulate --scenario=nominal --gravity=0,-9.81 " + out, 64, "--gravity"},
+      {"simulate --scenario=nominal --gravity=0,0,x " + out, 64, "--gravity"},
+      {"simulate --scenario=nominal", 64, "--out is required"},
+      {"simulate --scenario=nominal " + out + " stray", 64, "unexpected argument"},
+      {"simulate --scenario=nominal --seed=-3 " + out, -1, "seed"},
+      {"simulate --scenario=nominal --duration=abc " + out, -1, "duration"},
+      {"simulate --no_such_flag=1 " + out, -1, "no_such_flag"},
+  };
+  int k = 0;
+  for (const auto& c : cases) {
+    const ToolRun run = RunTool(c.args, dir / ("log" + std::to_string(k++)));
+    if (c.exit_code >= 0)
+      EXPECT_EQ(run.exit_code, c.exit_code) << c.args << "\n" << run.output;
+    else
+      EXPECT_NE(run.exit_code, 0) << c.args << "\n" << run.output;
+    EXPECT_TRUE(Contains(run.output, c.message)) << c.args << "\n" << run.output;
+    EXPECT_FALSE(fs::exists(dir / "ds")) << c.args;
+  }
+  // --out naming an existing file: refused, the file untouched.
+  { std::ofstream(dir / "file") << "keep"; }
+  const ToolRun run = RunTool("simulate --out='" + (dir / "file").string() + "'", dir / "log_file");
+  EXPECT_EQ(run.exit_code, 64) << run.output;
+  EXPECT_EQ(ReadFile(dir / "file"), "keep");
+}
+
+TEST(SimulateCommandTest, HelpListsTheFlags) {
+  const fs::path dir = testing::ScratchDir("help");
+  const ToolRun run = RunTool("simulate --help", dir / "log");
+  EXPECT_EQ(run.exit_code, 0);
+  for (const char* flag : {"--scenario", "--seed", "--duration", "--gravity", "--out"})
+    EXPECT_TRUE(Contains(run.output, flag)) << run.output;
+}
+
+}  // namespace
+}  // namespace dualspec
