@@ -29,21 +29,6 @@ Eigen::Matrix3d LookFrame(const Eigen::Vector3d& forward, const Eigen::Vector3d&
   return R;
 }
 
-// Sum of the jitter sinusoids and its time derivative.
-void EvaluateJitter(const std::vector<SinusoidTerm>& terms, double t, Eigen::Vector3d* phi,
-                    Eigen::Vector3d* phi_dot) {
-  phi->setZero();
-  phi_dot->setZero();
-  for (const SinusoidTerm& term : terms) {
-    for (int axis = 0; axis < 3; ++axis) {
-      const double w = kTwoPi * term.frequency_hz[axis];
-      const double arg = w * t + term.phase_rad[axis];
-      (*phi)[axis] += term.amplitude[axis] * std::sin(arg);
-      (*phi_dot)[axis] += term.amplitude[axis] * w * std::cos(arg);
-    }
-  }
-}
-
 // Sine of the angle between up and the line of sight from p towards the aim (its norm of the
 // cross product), or -1 when p is too close to the aim to define a line of sight.
 double UpClearance(const Eigen::Vector3d& p, const RendezvousTrajectoryParams& params) {
@@ -213,8 +198,9 @@ TrajectoryState RendezvousTrajectory::Evaluate(double t) const {
   // R^T dR/dt is skew for any rotation path; Vee keeps its antisymmetric part.
   const Eigen::Vector3d omega_L = Vee<double>(R_T_L.transpose() * R_T_L_dot);
 
-  Eigen::Vector3d phi_j, phi_j_dot;
-  EvaluateJitter(params_.attitude_jitter, t, &phi_j, &phi_j_dot);
+  const SinusoidSum jitter = EvaluateSinusoids(params_.attitude_jitter, t);
+  const Eigen::Vector3d& phi_j = jitter.value;
+  const Eigen::Vector3d& phi_j_dot = jitter.rate;
   const Eigen::Matrix3d R_jitter = ExpSO3(phi_j);
   // R_T_I = R_T_L C J with C = R_I_A^T, J = Exp(phi_j):
   // R^T dR/dt = [(C J)^T omega_L]x + [Jr(phi_j) phi_j_dot]x.

@@ -21,21 +21,11 @@ struct Signal3 {
 Signal3 EvaluateSignal(const Eigen::Vector3d& c0, const Eigen::Vector3d& c1,
                        const Eigen::Vector3d& c2, const std::vector<SinusoidTerm>& terms,
                        double t) {
+  const SinusoidSum sum = EvaluateSinusoids(terms, t);
   Signal3 s;
-  s.x = c0 + c1 * t + 0.5 * t * t * c2;
-  s.dx = c1 + t * c2;
-  s.ddx = c2;
-  for (const SinusoidTerm& term : terms) {
-    for (int axis = 0; axis < 3; ++axis) {
-      const double w = kTwoPi * term.frequency_hz[axis];
-      const double arg = w * t + term.phase_rad[axis];
-      const double a = term.amplitude[axis];
-      const double sin_arg = std::sin(arg);
-      s.x[axis] += a * sin_arg;
-      s.dx[axis] += a * w * std::cos(arg);
-      s.ddx[axis] -= a * w * w * sin_arg;
-    }
-  }
+  s.x = c0 + c1 * t + 0.5 * t * t * c2 + sum.value;
+  s.dx = c1 + t * c2 + sum.rate;
+  s.ddx = c2 + sum.acceleration;
   return s;
 }
 
@@ -51,6 +41,22 @@ void CheckTerms(const char* what, const std::vector<SinusoidTerm>& terms, std::o
 }
 
 }  // namespace
+
+SinusoidSum EvaluateSinusoids(const std::vector<SinusoidTerm>& terms, double t) {
+  SinusoidSum sum;
+  for (const SinusoidTerm& term : terms) {
+    for (int axis = 0; axis < 3; ++axis) {
+      const double w = kTwoPi * term.frequency_hz[axis];
+      const double arg = w * t + term.phase_rad[axis];
+      const double a = term.amplitude[axis];
+      const double sin_arg = std::sin(arg);
+      sum.value[axis] += a * sin_arg;
+      sum.rate[axis] += a * w * std::cos(arg);
+      sum.acceleration[axis] -= a * w * w * sin_arg;
+    }
+  }
+  return sum;
+}
 
 SmoothTrajectoryParams SmoothTrajectoryParams::Brisk() {
   SmoothTrajectoryParams p;

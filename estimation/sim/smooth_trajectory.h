@@ -19,6 +19,14 @@ struct SinusoidTerm {
   Eigen::Vector3d phase_rad = Eigen::Vector3d::Zero();
 };
 
+/// A sum of SinusoidTerms and its first two time derivatives at t.
+struct SinusoidSum {
+  Eigen::Vector3d value = Eigen::Vector3d::Zero();
+  Eigen::Vector3d rate = Eigen::Vector3d::Zero();
+  Eigen::Vector3d acceleration = Eigen::Vector3d::Zero();
+};
+SinusoidSum EvaluateSinusoids(const std::vector<SinusoidTerm>& terms, double t);
+
 /// t is in seconds since t0_ns (so that epoch timestamps keep their precision).
 ///   p_T_I(t) = p0 + v0 t + a0 t^2 / 2 + sum of position_terms            (m)
 ///   phi(t)   = phi0 + phi_rate t + sum of rotation_terms,  R_T_I = Exp(phi)  (rad)
