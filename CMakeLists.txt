@@ -63,6 +63,10 @@ endif()
 install(DIRECTORY estimation calib DESTINATION ${DUALSPEC_INCLUDE_INSTALL_DIR}
   FILES_MATCHING PATTERN "*.h")
 
+# Plot/report scripts the commands call; they look in share/dualspec after an install.
+file(GLOB DUALSPEC_SCRIPTS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/scripts/*.py)
+install(FILES ${DUALSPEC_SCRIPTS} DESTINATION ${CMAKE_INSTALL_DATADIR}/dualspec)
+
 include(CMakePackageConfigHelpers)
 set(DUALSPEC_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/dualspec)
 install(EXPORT dualspecTargets NAMESPACE dualspec:: DESTINATION ${DUALSPEC_CMAKE_DIR})
