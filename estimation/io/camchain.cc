@@ -1,5 +1,7 @@
 #include "estimation/io/camchain.h"
 
+#include "estimation/models/camera/camera.h"
+
 #include <glog/logging.h>
 
 #include <algorithm>
@@ -137,18 +139,6 @@ CameraIntrinsics ReadCamera(const YamlNode& cam, CamchainExtras* extras) {
 
 }  // namespace
 
-std::string ValidateIntrinsics(const CameraIntrinsics& intrinsics) {
-  const Eigen::Index n = intrinsics.params.size();
-  if (n < 4 || !DistortionCountValid(intrinsics.model, static_cast<size_t>(n - 4)))
-    return std::to_string(n) + " parameters: expected fx, fy, cx, cy then distortion; " +
-           DistortionLayout(intrinsics.model);
-  if (!intrinsics.params.allFinite()) return "parameters contain NaN or inf";
-  if (!(intrinsics.params[0] > 0.0 && intrinsics.params[1] > 0.0))
-    return "focal lengths must be positive";
-  if (intrinsics.width <= 0 || intrinsics.height <= 0) return "image size must be positive";
-  return "";
-}
-
 Camchain ReadCamchain(const std::filesystem::path& file) {
   const YamlNode root = YamlNode::LoadFile(file);
   // Cameras are the camN keys; other top-level keys (comments of other tools) are ignored.
@@ -217,7 +207,7 @@ void WriteCamchain(const std::filesystem::path& file, const Camchain& camchain) 
   for (size_t i = 0; i < rig.cameras.size(); ++i) {
     const CameraIntrinsics& camera = rig.cameras[i];
     const std::string name = "cam" + std::to_string(i);
-    const std::string problem = ValidateIntrinsics(camera);
+    const std::string problem = ValidateCameraIntrinsics(camera);
     if (!problem.empty()) refuse(name + ": " + problem);
     const std::vector<double> params(camera.params.data(),
                                      camera.params.data() + camera.params.size());

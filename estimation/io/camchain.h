@@ -39,8 +39,4 @@ Camchain ReadCamchain(const std::filesystem::path& file);
 void WriteCamchain(const std::filesystem::path& file, const Camchain& camchain);
 void WriteCamchain(const std::filesystem::path& file, const CameraRig& rig);
 
-/// Empty when `intrinsics` is consistent (parameter count for its model, fx, fy > 0, size > 0,
-/// finite), else what is wrong.
-std::string ValidateIntrinsics(const CameraIntrinsics& intrinsics);
-
 }  // namespace dualspec::io

@@ -323,10 +323,11 @@ TEST(Camchain, WriterRefusesInconsistentRigAndWritesNothing) {
   rig.T_Ci_C0[0] = SE3d::Identity();
   rig.cameras[1].params.resize(7);
   EXPECT_CONTAINS(ErrorMessage<OutputError>([&] { WriteCamchain(file, rig); }),
-                  "cam1: 7 parameters");
+                  "cam1: pinhole-radtan needs 8 or 9 parameters");
   rig.cameras[1] = rig.cameras[0];
   rig.cameras[1].params[6] = std::nan("");
-  EXPECT_CONTAINS(ErrorMessage<OutputError>([&] { WriteCamchain(file, rig); }), "NaN or inf");
+  EXPECT_CONTAINS(ErrorMessage<OutputError>([&] { WriteCamchain(file, rig); }),
+                  "parameter 6 is not finite");
   rig.cameras[1] = rig.cameras[0];
   Camchain chain{rig, {{}, {}}};
   chain.extras[1].lists["intrinsics"] = {1.0};

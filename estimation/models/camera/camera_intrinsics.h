@@ -1,5 +1,6 @@
 // Runtime description of one camera and of a rig: what camchain.yaml holds. The templated
-// projection models that evaluate these parameters are in camera.h.
+// projection models that evaluate these parameters are in pinhole_radtan.h and
+// pinhole_equidistant.h, the runtime Camera over them in camera.h (docs/cameras.md).
 #pragma once
 
 #include <Eigen/Core>
@@ -9,6 +10,9 @@
 #include "estimation/models/geometry/se3.h"
 
 namespace dualspec {
+
+template <typename T>
+using Vec2 = Eigen::Matrix<T, 2, 1>;
 
 enum class CameraModelType {
   kPinholeRadtan,       ///< camchain: camera_model pinhole, distortion_model radtan
