@@ -1,8 +1,36 @@
 #!/usr/bin/env bash
-# Installs what is missing, builds the dualspec tool and runs the demo on generated data.
-# Results go to ./out/demo (or the folder given as the first argument).
+# The demo: installs what is missing, builds the dualspec tool, and runs the main jobs on
+# generated data. Results go to ./out/demo (or the folder given as the first argument).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 out="${1:-$root/out/demo}"
 bash "$root/scripts/build.sh" --target dualspec
-"$root/build/apps/dualspec" demo --out "$out" --data "$root/data/demo"
+tool="$root/build/apps/dualspec"
+step() { printf '\n== %s\n' "$*"; }
+
+# Start clean, but only ever delete a folder an earlier demo made.
+if [ -e "$out" ]; then
+  if [ -f "$out/.dualspec-demo" ]; then rm -rf "$out"; else
+    echo "demo: $out exists and was not made by the demo; give another folder" >&2; exit 1
+  fi
+fi
+mkdir -p "$out" && touch "$out/.dualspec-demo"
+
+step "1. Check the bundled rig description (camchain, board, sensors)"
+"$tool" validate --camchain "$root/data/demo/camchain.yaml" --board "$root/data/demo/board.yaml"
+
+step "2. Simulate a TRON-like rendezvous (nominal scenario, seed 1): IMU 200 Hz, visible and thermal VO 1 Hz"
+"$tool" simulate --scenario nominal --seed 1 --out "$out/nominal"
+"$tool" validate --dataset "$out/nominal"
+
+step "3. Real-time mode: error-state EKF (IMU as control input, both VO streams), and the thesis' filter beside it"
+"$tool" estimate --dataset "$out/nominal" --mode ekf --out "$out/nominal_ekf"
+"$tool" estimate --dataset "$out/nominal" --mode ekf --variant thesis --out "$out/nominal_ekf_thesis"
+
+step "4. A blinded spectrum: the washout scenario (visible blind at first, thermal fading later)"
+"$tool" simulate --scenario washout --seed 1 --out "$out/washout"
+"$tool" estimate --dataset "$out/washout" --mode ekf --out "$out/washout_ekf"
+
+step "Done. Outputs:"
+find "$out" -maxdepth 2 -type f \( -name '*.tum' -o -name '*.csv' -o -name '*.yaml' -o -name '*.html' -o -name '*.png' \) \
+  -not -path '*/imu0/*' -not -path '*/vo*/*' -not -path '*/state_groundtruth_estimate0/*' | sort | sed "s|^$root/||"

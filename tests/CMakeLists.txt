@@ -38,3 +38,9 @@ dualspec_test_folder(apps DEPS dualspec::io dualspec::sim)
 if(DUALSPEC_BUILD_BENCHMARKS)
   add_subdirectory(bench)
 endif()
+
+# The exported CMake package works for another project (installs into the build tree's scratch).
+add_test(NAME install_find_package
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install/check_find_package.sh ${PROJECT_BINARY_DIR}
+          ${PROJECT_SOURCE_DIR})
+set_tests_properties(install_find_package PROPERTIES LABELS install TIMEOUT 600)
