@@ -1,0 +1,152 @@
+// dualspec estimate: runs the navigation filter over a rendezvous dataset and writes the
+// trajectory, its sigmas and the update log (docs/ekf.md).
+#include <gflags/gflags.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <optional>
+#include <string>
+
+#include "apps/command.h"
+#include "apps/common_flags.h"
+#include "estimation/filter/ekf_runner.h"
+#include "estimation/io/asl_dataset.h"
+#include "estimation/metrics/trajectory_metrics.h"
+
+DEFINE_string(mode, "ekf", "estimator: ekf (window and batch are not available yet)");
+DEFINE_string(variant, "standard",
+              "ekf variant: standard (15-state error-state EKF with biases and gating) or "
+              "thesis (the thesis' 10-state filter, equations corrected)");
+DEFINE_string(init, "vo",
+              "initialisation: vo (from the first VO row) or groundtruth (from the ground truth "
+              "at the first IMU sample, as the thesis did)");
+DEFINE_double(gate_probability, 0.999,
+              "chi-square gate of the standard variant: VO rows with a NIS above this quantile "
+              "(6 dof) are rejected");
+
+namespace dualspec::app {
+namespace {
+
+namespace fs = std::filesystem;
+
+int Usage(const std::string& problem) {
+  std::cerr << "dualspec estimate: " << problem << ". See `dualspec estimate --help`.\n";
+  return kExitUsage;
+}
+
+void PrintCounts(const filter::EkfRunResult& run, const io::AslDataset& ds) {
+  const filter::EkfRunCounts& c = run.counts;
+  std::printf(
+      "  imu0: %d samples, %d propagated, %d before initialisation, %d rejected, "
+      "%d gaps (largest %.3f s)\n",
+      c.imu_samples, c.imu_propagated, c.imu_before_init, c.imu_rejected, c.imu_gaps,
+      1e-9 * static_cast<double>(c.imu_max_gap_ns));
+  for (int cam = 0; cam < io::kDatasetCameras; ++cam) {
+    const filter::EkfStreamCounts& s = c.streams[cam];
+    const std::string name =
+        ds.sensors.cams[cam] ? " (" + ds.sensors.cams[cam]->name + ")" : std::string();
+    if (s.rows == 0) {
+      std::printf("  vo%d%s: empty\n", cam, name.c_str());
+      continue;
+    }
+    std::printf(
+        "  vo%d%s: %d rows: %d accepted, %d rejected by the gate, %d late, %d invalid, "
+        "%d used for initialisation, %d before initialisation, %d outside the IMU span\n",
+        cam, name.c_str(), s.rows, s.accepted, s.rejected_gate, s.rejected_late, s.rejected_invalid,
+        s.used_for_init, s.before_init, s.no_imu);
+  }
+  std::printf("  initialisations: %d, warnings: %d\n", c.initialisations, c.warnings);
+}
+
+void PrintMetrics(const metrics::EkfMetrics& m) {
+  const metrics::AteResult& a = m.ate;
+  std::printf(
+      "  ATE (%zu poses, no alignment): position RMS %.4f m (max %.4f m), rotation RMS "
+      "%.3f deg (max %.3f deg); final position error %.4f m\n",
+      a.count, a.position_rms_m, a.position_max_m, a.rotation_rms_deg, a.rotation_max_deg,
+      a.final_position_error_m);
+  const metrics::NeesResult& n = m.nees;
+  std::printf(
+      "  NEES (%zu samples, mean; expected = dof): full %.2f (%d dof), attitude %.2f, "
+      "position %.2f, velocity %.2f (3 dof each)\n",
+      n.full.count, n.full.mean, n.full.dof, n.attitude.mean, n.position.mean, n.velocity.mean);
+}
+
+int Run() {
+  // Every flag is checked before anything is read or written.
+  if (FLAGS_mode == "window" || FLAGS_mode == "batch")
+    return Usage("--mode " + FLAGS_mode +
+                 " is not available yet: only --mode ekf is implemented in this version");
+  if (FLAGS_mode != "ekf") return Usage("unknown --mode '" + FLAGS_mode + "' (one of ekf)");
+  filter::EkfRunOptions options;
+  if (FLAGS_variant == "standard") {
+    options.variant = filter::FilterVariant::kStandard;
+  } else if (FLAGS_variant == "thesis") {
+    options.variant = filter::FilterVariant::kThesis;
+  } else {
+    return Usage("unknown --variant '" + FLAGS_variant + "' (standard or thesis)");
+  }
+  if (FLAGS_init == "vo") {
+    options.init = filter::InitMode::kVo;
+  } else if (FLAGS_init == "groundtruth") {
+    options.init = filter::InitMode::kGroundTruth;
+  } else {
+    return Usage("unknown --init '" + FLAGS_init + "' (vo or groundtruth)");
+  }
+  if (!(FLAGS_gate_probability > 0.0 && FLAGS_gate_probability < 1.0))
+    return Usage("--gate_probability must be in (0, 1)");
+  options.ekf.gate_probability = FLAGS_gate_probability;
+  if (FLAGS_dataset.empty()) return Usage("--dataset is required (an ASL dataset folder)");
+  if (FLAGS_out.empty()) return Usage("--out is required (the folder to write the results to)");
+  const fs::path out = FLAGS_out;
+  std::error_code ec;
+  if (fs::exists(out, ec) && !fs::is_directory(out, ec))
+    return Usage("--out '" + out.string() + "' exists and is not a folder");
+
+  const io::AslDataset dataset = io::ReadAslDataset(FLAGS_dataset);  // InputError: exit 2
+  filter::EkfRunResult run;
+  try {
+    run = filter::RunEkf(dataset, options);
+  } catch (const filter::EkfInputError& e) {
+    std::cerr << "dualspec estimate: error: " << FLAGS_dataset << ": " << e.what()
+              << ". Nothing was written.\n";
+    return kExitBadInput;
+  }
+  std::optional<metrics::EkfMetrics> metrics;
+  if (dataset.ground_truth && !dataset.ground_truth->empty()) {
+    const metrics::GroundTruthInterpolator gt(*dataset.ground_truth);
+    metrics = filter::EvaluateRun(run, gt);
+  }
+  filter::WriteEkfOutputs(out, run, metrics ? &*metrics : nullptr);
+
+  std::printf("%s: %s (--variant %s, --init %s) on %s\n", out.string().c_str(),
+              run.filter_name.c_str(), FLAGS_variant.c_str(), FLAGS_init.c_str(),
+              FLAGS_dataset.c_str());
+  PrintCounts(run, dataset);
+  if (metrics) PrintMetrics(*metrics);
+  for (const std::string& w : run.warnings)
+    std::cerr << "dualspec estimate: warning: " << w << "\n";
+  if (run.counts.warnings > static_cast<int>(run.warnings.size()))
+    std::cerr << "dualspec estimate: " << run.counts.warnings - run.warnings.size()
+              << " more warnings\n";
+  std::printf("  wrote trajectory.tum, sigma.csv, updates.csv%s\n",
+              metrics ? ", metrics.yaml" : "");
+  return kExitOk;
+}
+
+}  // namespace
+
+DUALSPEC_REGISTER_COMMAND(
+    estimate, "estimate", "estimate the IMU trajectory in the target frame from IMU and VO",
+    "dualspec estimate --dataset DS --mode ekf --out OUT [--variant standard|thesis] "
+    "[--init vo|groundtruth] [--gate_probability P]\n\n"
+    "Runs the filter over DS (ASL layout: imu0, vo0, vo1, sensors.yaml, optional ground truth) "
+    "and writes OUT/trajectory.tum (T_T_I at every IMU sample after initialisation), "
+    "OUT/sigma.csv (1-sigma of attitude [rad], position, velocity and biases), OUT/updates.csv "
+    "(every VO row: stream, status, NIS) and, with ground truth, OUT/metrics.yaml (ATE, NEES). "
+    "Prints the counts of IMU samples, updates per stream and gaps (docs/ekf.md).",
+    {"dataset", "mode", "variant", "init", "gate_probability", "out"}, Run);
+
+}  // namespace dualspec::app

@@ -1,0 +1,496 @@
+#include "estimation/filter/ekf_runner.h"
+
+#include <glog/logging.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <sstream>
+
+#include "estimation/filter/thesis_ekf.h"
+#include "estimation/io/atomic_file.h"
+#include "estimation/io/error.h"
+#include "estimation/io/tum.h"
+
+namespace dualspec::filter {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+ImuSample Interpolate(const ImuSample& a, const ImuSample& b, int64_t t_ns) {
+  const double w = static_cast<double>(t_ns - a.t_ns) / static_cast<double>(b.t_ns - a.t_ns);
+  ImuSample s;
+  s.t_ns = t_ns;
+  s.gyro = (1.0 - w) * a.gyro + w * b.gyro;
+  s.accel = (1.0 - w) * a.accel + w * b.accel;
+  return s;
+}
+
+bool IsPositiveFinite(double x) { return std::isfinite(x) && x > 0.0; }
+
+std::string FormatSeconds(int64_t t_ns) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "%.9f", 1e-9 * static_cast<double>(t_ns));
+  return buf;
+}
+
+void AppendNumber(std::string* line, double x) {
+  char buf[40];
+  std::snprintf(buf, sizeof(buf), "%.9g", x);
+  line->append(buf);
+}
+
+}  // namespace
+
+std::string InitPrior::Validate() const {
+  std::ostringstream why;
+  const struct {
+    const char* name;
+    double value;
+  } sigmas[] = {{"velocity_sigma", velocity_sigma},       {"gyro_bias_sigma", gyro_bias_sigma},
+                {"accel_bias_sigma", accel_bias_sigma},   {"gt_attitude_sigma", gt_attitude_sigma},
+                {"gt_position_sigma", gt_position_sigma}, {"gt_velocity_sigma", gt_velocity_sigma}};
+  for (const auto& s : sigmas)
+    if (!IsPositiveFinite(s.value)) why << s.name << " must be positive (got " << s.value << "); ";
+  std::string s = why.str();
+  if (!s.empty()) s.resize(s.size() - 2);
+  return s;
+}
+
+std::string EkfRunOptions::Validate() const {
+  std::string why = ekf.Validate();
+  const std::string prior_why = prior.Validate();
+  const auto append = [&why](const std::string& s) {
+    if (s.empty()) return;
+    if (!why.empty()) why += "; ";
+    why += s;
+  };
+  append(prior_why);
+  if (reinit_after_rejections < 0) append("reinit_after_rejections must be >= 0");
+  if (latency_window_ns < 0) append("latency_window_ns must be >= 0");
+  if (!(std::isfinite(covariance_record_interval_s) && covariance_record_interval_s >= 0.0))
+    append("covariance_record_interval_s must be >= 0");
+  return why;
+}
+
+std::unique_ptr<NavigationFilter> MakeFilter(const io::SensorsConfig& sensors,
+                                             const EkfRunOptions& options) {
+  PreintegrationParams imu;
+  imu.noise = sensors.imu;
+  imu.gravity_T = sensors.gravity_T;
+  const std::string why = imu.Validate();
+  if (!why.empty()) throw EkfInputError("sensors.yaml: invalid IMU parameters: " + why);
+  if (options.variant == FilterVariant::kThesis)
+    return std::make_unique<ThesisEkf>(imu, sensors.cams);
+  return std::make_unique<ErrorStateEkf>(imu, sensors.cams, options.ekf);
+}
+
+StreamingEkf::StreamingEkf(const io::SensorsConfig& sensors, const EkfRunOptions& options,
+                           const metrics::GroundTruthInterpolator* ground_truth)
+    : sensors_(sensors), options_(options), ground_truth_(ground_truth) {
+  const std::string why = options.Validate();
+  if (!why.empty()) throw EkfInputError("invalid filter options: " + why);
+  if (options.init == InitMode::kGroundTruth && (ground_truth == nullptr || ground_truth->Empty()))
+    throw EkfInputError(
+        "--init groundtruth needs ground truth (state_groundtruth_estimate0/data.csv)");
+  filter_ = MakeFilter(sensors, options);
+  result_.filter_name = filter_->Name();
+  result_.error_dim = filter_->ErrorDim();
+  gap_threshold_ns_ =
+      static_cast<int64_t>(std::llround(options.ekf.gap_factor * sensors.imu.SamplePeriod() * 1e9));
+  covariance_interval_ns_ =
+      static_cast<int64_t>(std::llround(options.covariance_record_interval_s * 1e9));
+}
+
+void StreamingEkf::Reserve(size_t imu_samples) {
+  result_.states.reserve(imu_samples);
+  const double period_s = sensors_.imu.SamplePeriod();
+  const double record_s = std::max(options_.covariance_record_interval_s, period_s);
+  result_.covariances.reserve(static_cast<size_t>(imu_samples * period_s / record_s) + 2);
+}
+
+void StreamingEkf::Warn(const std::string& message) {
+  ++result_.counts.warnings;
+  if (result_.warnings.size() < options_.max_warnings) result_.warnings.push_back(message);
+}
+
+void StreamingEkf::PushImu(const ImuSample& sample) {
+  EkfRunCounts& counts = result_.counts;
+  ++counts.imu_samples;
+  if (!sample.gyro.allFinite() || !sample.accel.allFinite()) {
+    ++counts.imu_rejected;
+    Warn("IMU sample at " + FormatSeconds(sample.t_ns) + " s is not finite: dropped");
+    return;
+  }
+  if (have_newest_imu_ && sample.t_ns <= newest_imu_ns_) {
+    ++counts.imu_rejected;
+    Warn("IMU sample at " + FormatSeconds(sample.t_ns) + " s does not follow the previous one (" +
+         FormatSeconds(newest_imu_ns_) + " s): dropped");
+    return;
+  }
+  if (have_newest_imu_) {
+    const int64_t gap = sample.t_ns - newest_imu_ns_;
+    if (gap > gap_threshold_ns_) {
+      ++counts.imu_gaps;
+      counts.imu_max_gap_ns = std::max(counts.imu_max_gap_ns, gap);
+      Warn("IMU gap of " + FormatSeconds(gap) + " s before " + FormatSeconds(sample.t_ns) +
+           " s: bridged with the noise of the whole gap");
+    }
+  }
+  newest_imu_ns_ = sample.t_ns;
+  have_newest_imu_ = true;
+  imu_queue_.push_back(sample);
+  Drain(newest_imu_ns_ - options_.latency_window_ns);
+}
+
+void StreamingEkf::PushVo(const io::VoMeasurement& row) {
+  VoUpdateResult late;
+  late.t_ns = row.t_ns;
+  late.stream = row.camera;
+  late.nis = kNaN;
+  if (row.camera < 0 || row.camera >= io::kDatasetCameras) {
+    late.status = VoStatus::kRejectedInvalid;
+    Record(late);
+    return;
+  }
+  ++result_.counts.streams[row.camera].rows;
+  if (have_prev_imu_ && row.t_ns < prev_imu_.t_ns) {
+    late.status = VoStatus::kRejectedLate;
+    Record(late);
+    return;
+  }
+  pending_vo_.emplace(row.t_ns, row);
+}
+
+void StreamingEkf::Drain(int64_t up_to_ns) {
+  while (!imu_queue_.empty() && imu_queue_.front().t_ns <= up_to_ns) {
+    const ImuSample sample = imu_queue_.front();
+    imu_queue_.pop_front();
+    ProcessImu(sample);
+  }
+}
+
+std::vector<io::VoMeasurement> StreamingEkf::PopPendingAt(int64_t t_ns) {
+  std::vector<io::VoMeasurement> rows;
+  const auto range = pending_vo_.equal_range(t_ns);
+  for (auto it = range.first; it != range.second; ++it) rows.push_back(it->second);
+  pending_vo_.erase(range.first, range.second);
+  return rows;
+}
+
+void StreamingEkf::HandlePendingAtCurrentTime() {
+  if (!have_prev_imu_ || pending_vo_.empty() || pending_vo_.begin()->first != prev_imu_.t_ns)
+    return;
+  const bool was_initialised = filter_->Initialized();
+  HandleGroup(PopPendingAt(prev_imu_.t_ns), prev_imu_);
+  if (!was_initialised && filter_->Initialized()) {
+    // The filter started at this IMU sample (a VO row at its instant): it is the first output.
+    --result_.counts.imu_before_init;
+    ++result_.counts.imu_propagated;
+    record_pending_ = true;
+  }
+}
+
+void StreamingEkf::ProcessImu(const ImuSample& sample) {
+  EkfRunCounts& counts = result_.counts;
+  HandlePendingAtCurrentTime();
+  EmitStateRecord();
+  // VO rows between the previous sample and this one: fused at their own time, with an IMU
+  // sample interpolated there.
+  while (!pending_vo_.empty() && pending_vo_.begin()->first < sample.t_ns) {
+    const int64_t t = pending_vo_.begin()->first;
+    const std::vector<io::VoMeasurement> rows = PopPendingAt(t);
+    if (!have_prev_imu_) {
+      for (const io::VoMeasurement& row : rows)
+        Record({row.t_ns, row.camera, VoStatus::kNoImu, kNaN});
+      continue;
+    }
+    const ImuSample at = Interpolate(prev_imu_, sample, t);
+    if (filter_->Initialized()) filter_->Propagate(at);
+    HandleGroup(rows, at);
+  }
+  if (filter_->Initialized()) {
+    if (filter_->Propagate(sample)) {
+      ++counts.imu_propagated;
+      record_pending_ = true;
+    } else {
+      ++counts.imu_rejected;
+    }
+  } else if (options_.init == InitMode::kGroundTruth && InitializeFromGroundTruth(sample)) {
+    ++counts.imu_propagated;
+    record_pending_ = true;
+  } else {
+    ++counts.imu_before_init;
+  }
+  prev_imu_ = sample;
+  have_prev_imu_ = true;
+}
+
+bool StreamingEkf::InitializeFromVo(const io::VoMeasurement& row, const ImuSample& sample_at_t) {
+  if (row.camera < 0 || row.camera >= io::kDatasetCameras || !sensors_.cams[row.camera])
+    return false;
+  const VoPoseOfImu pose = ImuPoseFromVo(row, *sensors_.cams[row.camera]);
+  if (!pose.R_T_I.allFinite() || !pose.p_T_I.allFinite() || !pose.covariance.allFinite())
+    return false;
+  NavState x;
+  x.t_ns = row.t_ns;
+  x.R_T_I = pose.R_T_I;
+  x.p_T_I = pose.p_T_I;
+  const InitPrior& prior = options_.prior;
+  Matrix15d P = Matrix15d::Zero();
+  P.topLeftCorner<6, 6>() = pose.covariance;
+  P.block<3, 3>(kVel, kVel).diagonal().setConstant(prior.velocity_sigma * prior.velocity_sigma);
+  P.block<3, 3>(kBg, kBg).diagonal().setConstant(prior.gyro_bias_sigma * prior.gyro_bias_sigma);
+  P.block<3, 3>(kBa, kBa).diagonal().setConstant(prior.accel_bias_sigma * prior.accel_bias_sigma);
+  filter_->Initialize(x, P);
+  filter_->Propagate(sample_at_t);  // anchors the IMU integration at the row's time
+  ++result_.counts.initialisations;
+  consecutive_rejections_ = 0;
+  return true;
+}
+
+bool StreamingEkf::InitializeFromGroundTruth(const ImuSample& sample) {
+  if (ground_truth_ == nullptr || !ground_truth_->Covers(sample.t_ns)) return false;
+  const io::GroundTruthState g = ground_truth_->At(sample.t_ns);
+  NavState x;
+  x.t_ns = sample.t_ns;
+  x.R_T_I = g.T_T_I.R();
+  x.p_T_I = g.T_T_I.translation();
+  x.v_T_I = g.v_T_I;
+  x.bias.b_g = g.b_g;
+  x.bias.b_a = g.b_a;
+  const InitPrior& prior = options_.prior;
+  Vector15d sigma;
+  sigma << Eigen::Vector3d::Constant(prior.gt_attitude_sigma),
+      Eigen::Vector3d::Constant(prior.gt_position_sigma),
+      Eigen::Vector3d::Constant(prior.gt_velocity_sigma),
+      Eigen::Vector3d::Constant(prior.gyro_bias_sigma),
+      Eigen::Vector3d::Constant(prior.accel_bias_sigma);
+  filter_->Initialize(x, sigma.cwiseAbs2().asDiagonal().toDenseMatrix());
+  filter_->Propagate(sample);
+  ++result_.counts.initialisations;
+  consecutive_rejections_ = 0;
+  return true;
+}
+
+void StreamingEkf::HandleGroup(const std::vector<io::VoMeasurement>& rows,
+                               const ImuSample& sample_at_t) {
+  size_t first = 0;
+  if (!filter_->Initialized()) {
+    if (options_.init != InitMode::kVo) {
+      for (const io::VoMeasurement& row : rows)
+        Record({row.t_ns, row.camera, VoStatus::kBeforeInit, kNaN});
+      return;
+    }
+    bool initialised = false;
+    for (; first < rows.size() && !initialised; ++first) {
+      initialised = InitializeFromVo(rows[first], sample_at_t);
+      Record({rows[first].t_ns, rows[first].camera,
+              initialised ? VoStatus::kUsedForInit : VoStatus::kRejectedInvalid, kNaN});
+    }
+    if (!initialised) return;
+  }
+  if (first >= rows.size()) return;
+  const std::vector<io::VoMeasurement> rest(rows.begin() + first, rows.end());
+  // The thesis filter stacks simultaneous rows (its four update cases); the gated filter takes
+  // them one at a time so that a re-initialisation from one row does not discard the next.
+  std::vector<VoUpdateResult> results;
+  if (options_.variant == FilterVariant::kThesis) {
+    results = filter_->Update(rest);
+  } else {
+    for (const io::VoMeasurement& row : rest) {
+      VoUpdateResult r = filter_->Update({row}).front();
+      if (r.status == VoStatus::kRejectedGate) {
+        ++consecutive_rejections_;
+        if (options_.reinit_after_rejections > 0 &&
+            consecutive_rejections_ >= options_.reinit_after_rejections &&
+            InitializeFromVo(row, sample_at_t)) {
+          Warn(std::to_string(options_.reinit_after_rejections) +
+               " consecutive VO rows rejected by the gate: re-initialised from vo" +
+               std::to_string(row.camera) + " at " + FormatSeconds(row.t_ns) + " s");
+          r.status = VoStatus::kUsedForInit;
+        }
+      } else if (r.status == VoStatus::kAccepted) {
+        consecutive_rejections_ = 0;
+      }
+      results.push_back(r);
+    }
+  }
+  for (const VoUpdateResult& r : results) Record(r);
+}
+
+void StreamingEkf::Record(const VoUpdateResult& r) {
+  result_.updates.push_back(r);
+  if (r.stream < 0 || r.stream >= io::kDatasetCameras) return;
+  EkfStreamCounts& c = result_.counts.streams[r.stream];
+  switch (r.status) {
+    case VoStatus::kAccepted:
+      ++c.accepted;
+      break;
+    case VoStatus::kRejectedGate:
+      ++c.rejected_gate;
+      break;
+    case VoStatus::kRejectedLate:
+      ++c.rejected_late;
+      break;
+    case VoStatus::kBeforeInit:
+      ++c.before_init;
+      break;
+    case VoStatus::kUsedForInit:
+      ++c.used_for_init;
+      break;
+    case VoStatus::kNoImu:
+      ++c.no_imu;
+      break;
+    case VoStatus::kRejectedInvalid:
+      ++c.rejected_invalid;
+      break;
+  }
+}
+
+void StreamingEkf::EmitStateRecord() {
+  if (!record_pending_) return;
+  record_pending_ = false;
+  const Eigen::MatrixXd P = filter_->Covariance();
+  EkfStateRecord record;
+  record.state = filter_->State();
+  record.sigma = P.diagonal().cwiseSqrt();
+  const int64_t t = record.state.t_ns;
+  if (!have_cov_record_ || t - last_cov_record_ns_ >= covariance_interval_ns_) {
+    result_.covariances.push_back({record.state, P});
+    last_cov_record_ns_ = t;
+    have_cov_record_ = true;
+  }
+  result_.states.push_back(std::move(record));
+}
+
+void StreamingEkf::Finish() {
+  Drain(std::numeric_limits<int64_t>::max());
+  HandlePendingAtCurrentTime();
+  EmitStateRecord();
+  for (const auto& [t, row] : pending_vo_) Record({t, row.camera, VoStatus::kNoImu, kNaN});
+  pending_vo_.clear();
+}
+
+EkfRunResult RunEkf(const io::AslDataset& dataset, const EkfRunOptions& options) {
+  if (dataset.imu.empty())
+    throw EkfInputError("imu0/data.csv has no rows: the filter needs the IMU as its control input");
+  if (options.init == InitMode::kVo && dataset.vo[0].empty() && dataset.vo[1].empty())
+    throw EkfInputError(
+        "both VO streams (vo0, vo1) are empty: there is no VO row to initialise the filter from "
+        "(--init groundtruth starts from the ground truth instead)");
+  const bool has_gt = dataset.ground_truth.has_value() && !dataset.ground_truth->empty();
+  if (options.init == InitMode::kGroundTruth && !has_gt)
+    throw EkfInputError(
+        "--init groundtruth needs ground truth (state_groundtruth_estimate0/data.csv), and the "
+        "dataset has none");
+  const metrics::GroundTruthInterpolator ground_truth(has_gt ? *dataset.ground_truth
+                                                             : std::vector<io::GroundTruthState>());
+  StreamingEkf ekf(dataset.sensors, options, &ground_truth);
+  ekf.Reserve(dataset.imu.size());
+
+  // Merge by time; at equal times the IMU sample first (the filter reaches the instant, then the
+  // VO rows of that instant update it), then vo0, then vo1.
+  const std::vector<ImuSample>& imu = dataset.imu;
+  size_t i = 0;
+  std::array<size_t, io::kDatasetCameras> j{};
+  while (true) {
+    int next_vo = -1;
+    for (int c = 0; c < io::kDatasetCameras; ++c) {
+      if (j[c] >= dataset.vo[c].size()) continue;
+      if (next_vo < 0 || dataset.vo[c][j[c]].t_ns < dataset.vo[next_vo][j[next_vo]].t_ns)
+        next_vo = c;
+    }
+    if (i < imu.size() && (next_vo < 0 || imu[i].t_ns <= dataset.vo[next_vo][j[next_vo]].t_ns)) {
+      ekf.PushImu(imu[i++]);
+    } else if (next_vo >= 0) {
+      io::VoMeasurement row = dataset.vo[next_vo][j[next_vo]++];
+      row.camera = next_vo;
+      ekf.PushVo(row);
+    } else {
+      break;
+    }
+  }
+  ekf.Finish();
+  EkfRunResult result = ekf.TakeResult();
+  if (result.counts.initialisations == 0) {
+    if (options.init == InitMode::kVo)
+      throw EkfInputError(
+          "no VO row could initialise the filter: every row lies outside the time span of "
+          "imu0/data.csv");
+    throw EkfInputError("the ground truth does not cover any sample of imu0/data.csv");
+  }
+  return result;
+}
+
+metrics::EkfMetrics EvaluateRun(const EkfRunResult& run,
+                                const metrics::GroundTruthInterpolator& ground_truth) {
+  std::vector<io::StampedPose> poses;
+  poses.reserve(run.states.size());
+  for (const EkfStateRecord& r : run.states) poses.push_back({r.state.t_ns, r.state.T_T_I()});
+  metrics::EkfMetrics m;
+  m.ate = metrics::ComputeAte(poses, ground_truth);
+  m.nees = metrics::ComputeNees(run.covariances, ground_truth);
+  return m;
+}
+
+std::string SigmaCsvHeader(int error_dim) {
+  std::string h = "#timestamp [ns]";
+  const char* axes[] = {"x", "y", "z"};
+  const struct {
+    const char* name;
+    const char* unit;
+  } blocks[] = {{"sigma_theta", "rad"},
+                {"sigma_p", "m"},
+                {"sigma_v", "m s^-1"},
+                {"sigma_bg", "rad s^-1"},
+                {"sigma_ba", "m s^-2"}};
+  for (int b = 0; b < error_dim / 3; ++b)
+    for (const char* a : axes)
+      h += std::string(",") + blocks[b].name + "_" + a + " [" + blocks[b].unit + "]";
+  return h + "\n";
+}
+
+void WriteEkfOutputs(const std::filesystem::path& out_dir, const EkfRunResult& run,
+                     const metrics::EkfMetrics* metrics) {
+  // Format and check everything first: a failure leaves no new file behind.
+  std::vector<io::StampedPose> poses;
+  poses.reserve(run.states.size());
+  std::string sigma = SigmaCsvHeader(run.error_dim);
+  for (const EkfStateRecord& r : run.states) {
+    if (!r.state.R_T_I.allFinite() || !r.state.p_T_I.allFinite() || !r.sigma.allFinite() ||
+        r.sigma.size() != run.error_dim)
+      throw io::OutputError(out_dir / "sigma.csv", 0,
+                            "the filter state at " + FormatSeconds(r.state.t_ns) +
+                                " s is not finite; nothing was written",
+                            "report this with the dataset");
+    poses.push_back({r.state.t_ns, r.state.T_T_I()});
+    std::string line = std::to_string(r.state.t_ns);
+    for (int k = 0; k < r.sigma.size(); ++k) {
+      line += ',';
+      AppendNumber(&line, r.sigma[k]);
+    }
+    sigma += line + '\n';
+  }
+  std::string updates = "#timestamp [ns],stream,status,accepted,nis\n";
+  for (const VoUpdateResult& u : run.updates) {
+    std::string line = std::to_string(u.t_ns) + ",vo" + std::to_string(u.stream) + "," +
+                       VoStatusName(u.status) + "," +
+                       (u.status == VoStatus::kAccepted ? "1" : "0") + ",";
+    if (std::isfinite(u.nis)) {
+      AppendNumber(&line, u.nis);
+    } else {
+      line += "nan";
+    }
+    updates += line + '\n';
+  }
+  const std::string metrics_yaml = metrics ? metrics::FormatMetricsYaml(*metrics) : std::string();
+
+  io::WriteTum(out_dir / "trajectory.tum", poses);
+  io::WriteFileAtomically(out_dir / "sigma.csv", sigma);
+  io::WriteFileAtomically(out_dir / "updates.csv", updates);
+  if (metrics) io::WriteFileAtomically(out_dir / "metrics.yaml", metrics_yaml);
+}
+
+}  // namespace dualspec::filter

@@ -1,0 +1,195 @@
+// Runs a navigation filter over IMU and VO streams (docs/ekf.md, "Runner"):
+//
+//   StreamingEkf   the real-time front end: IMU samples and VO rows pushed in arrival order.
+//                  IMU samples are held for `latency_window_ns` before they are processed, so a VO
+//                  row that arrives up to that much after its timestamp is still fused at its own
+//                  time (an IMU sample is interpolated there); a VO row older than the filter time
+//                  when it arrives is rejected as late and counted. IMU samples that do not advance
+//                  in time, or are not finite, are dropped and counted. IMU gaps longer than
+//                  gap_factor nominal periods are bridged with the noise of the whole gap, counted
+//                  and reported (warnings).
+//   RunEkf         the offline run over an AslDataset: merges the streams by time and pushes them
+//                  through a StreamingEkf (latency window 0).
+//   WriteEkfOutputs  trajectory.tum, sigma.csv, updates.csv (+ metrics.yaml with ground truth).
+//
+// Initialisation: from the first VO row (--init vo; pose and its covariance from the row and its
+// sigma, velocity zero with a stated sigma, biases zero with a stated sigma), re-initialised from
+// a row after `reinit_after_rejections` consecutive gate rejections (a first row that was an
+// outlier, or a diverged filter); or from ground truth at the first IMU sample it covers
+// (--init groundtruth, as the thesis did).
+#pragma once
+
+#include <Eigen/Core>
+#include <array>
+#include <cstdint>
+#include <deque>
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "estimation/filter/error_state_ekf.h"
+#include "estimation/filter/filter_types.h"
+#include "estimation/io/asl_dataset.h"
+#include "estimation/metrics/trajectory_metrics.h"
+
+namespace dualspec::filter {
+
+enum class FilterVariant { kStandard, kThesis };
+enum class InitMode { kVo, kGroundTruth };
+
+/// Prior of the initial state (1 sigma per axis).
+struct InitPrior {
+  // --init vo: attitude and position come from the VO row with its sigma (and lever arm).
+  double velocity_sigma = 1.0;    ///< m/s: the first row says nothing about velocity
+  double gyro_bias_sigma = 0.01;  ///< rad/s, about 2000 deg/h: a MEMS turn-on bias
+  double accel_bias_sigma = 0.1;  ///< m/s^2
+  // --init groundtruth: the ground truth state (biases included) with these sigmas; the bias
+  // sigmas above apply.
+  double gt_attitude_sigma = 1e-3;  ///< rad
+  double gt_position_sigma = 1e-3;  ///< m
+  double gt_velocity_sigma = 1e-3;  ///< m/s
+
+  std::string Validate() const;
+};
+
+struct EkfRunOptions {
+  FilterVariant variant = FilterVariant::kStandard;
+  InitMode init = InitMode::kVo;
+  ErrorStateEkfOptions ekf;  ///< gate, covariance interval, gap_factor (gap_factor used by both)
+  InitPrior prior;
+  /// Re-initialise from a VO row after this many consecutive gate rejections (0: never).
+  int reinit_after_rejections = 5;
+  /// StreamingEkf only: how long IMU samples wait for late VO rows, ns.
+  int64_t latency_window_ns = 0;
+  /// Full covariances are kept for NEES at most every this many seconds (0: at every sample).
+  double covariance_record_interval_s = 0.1;
+  /// Warnings kept verbatim (the rest are only counted).
+  size_t max_warnings = 20;
+
+  std::string Validate() const;
+};
+
+/// The filter output at one IMU sample (after any update at that instant).
+struct EkfStateRecord {
+  NavState state;
+  Eigen::VectorXd sigma;  ///< sqrt(diag(P)): 15 (or 9 for the thesis filter) in error-state order
+};
+
+struct EkfStreamCounts {
+  int rows = 0;  ///< VO rows received
+  int accepted = 0;
+  int rejected_gate = 0;
+  int rejected_late = 0;
+  int rejected_invalid = 0;
+  int before_init = 0;
+  int used_for_init = 0;
+  int no_imu = 0;  ///< outside the IMU stream (before its first or after its last sample)
+};
+
+struct EkfRunCounts {
+  int imu_samples = 0;     ///< received
+  int imu_propagated = 0;  ///< samples the filter advanced to
+  int imu_before_init = 0;
+  int imu_rejected = 0;  ///< not advancing in time, or not finite
+  int imu_gaps = 0;      ///< intervals longer than gap_factor nominal periods
+  int64_t imu_max_gap_ns = 0;
+  std::array<EkfStreamCounts, io::kDatasetCameras> streams;
+  int initialisations = 0;  ///< the first one included
+  int warnings = 0;
+};
+
+struct EkfRunResult {
+  std::string filter_name;
+  int error_dim = 0;  ///< 15 or 9
+  std::vector<EkfStateRecord> states;
+  std::vector<metrics::NeesSample> covariances;  ///< every covariance_record_interval_s
+  std::vector<VoUpdateResult> updates;           ///< one per VO row, in processing order
+  EkfRunCounts counts;
+  std::vector<std::string> warnings;  ///< the first max_warnings
+};
+
+/// Bad input for a run (no VO row to initialise from, no ground truth for --init groundtruth, an
+/// empty IMU stream). Commands report it as bad input.
+class EkfInputError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// Builds the filter of options.variant for `sensors`.
+std::unique_ptr<NavigationFilter> MakeFilter(const io::SensorsConfig& sensors,
+                                             const EkfRunOptions& options);
+
+/// The real-time front end (see the file comment).
+class StreamingEkf {
+ public:
+  /// `ground_truth` is needed (non-empty) for InitMode::kGroundTruth and must outlive this.
+  StreamingEkf(const io::SensorsConfig& sensors, const EkfRunOptions& options,
+               const metrics::GroundTruthInterpolator* ground_truth = nullptr);
+
+  /// Reserves room for the records of `imu_samples` samples (optional).
+  void Reserve(size_t imu_samples);
+  void PushImu(const ImuSample& sample);
+  void PushVo(const io::VoMeasurement& row);
+  /// Processes everything still held; VO rows after the last IMU sample are counted as no_imu.
+  void Finish();
+
+  const EkfRunResult& Result() const { return result_; }
+  EkfRunResult TakeResult() { return std::move(result_); }
+  const NavigationFilter& Filter() const { return *filter_; }
+
+ private:
+  void Drain(int64_t up_to_ns);
+  void ProcessImu(const ImuSample& sample);
+  // The pending rows at exactly the filter's time (no propagation needed).
+  void HandlePendingAtCurrentTime();
+  void HandleGroup(const std::vector<io::VoMeasurement>& rows, const ImuSample& sample_at_t);
+  bool InitializeFromVo(const io::VoMeasurement& row, const ImuSample& sample_at_t);
+  bool InitializeFromGroundTruth(const ImuSample& sample);
+  void Record(const VoUpdateResult& result);
+  void EmitStateRecord();
+  void Warn(const std::string& message);
+  std::vector<io::VoMeasurement> PopPendingAt(int64_t t_ns);
+
+  io::SensorsConfig sensors_;
+  EkfRunOptions options_;
+  const metrics::GroundTruthInterpolator* ground_truth_;
+  std::unique_ptr<NavigationFilter> filter_;
+  int64_t gap_threshold_ns_ = 0;
+  int64_t covariance_interval_ns_ = 0;
+
+  std::deque<ImuSample> imu_queue_;  // received, not yet processed (latency window)
+  std::multimap<int64_t, io::VoMeasurement> pending_vo_;
+  bool have_newest_imu_ = false;
+  int64_t newest_imu_ns_ = 0;
+  bool have_prev_imu_ = false;
+  ImuSample prev_imu_;  // the latest processed sample
+  bool record_pending_ = false;
+  bool have_cov_record_ = false;
+  int64_t last_cov_record_ns_ = 0;
+  int consecutive_rejections_ = 0;
+  EkfRunResult result_;
+};
+
+/// The offline run over a dataset. EkfInputError when the IMU stream is empty, when --init vo
+/// finds no VO row it can initialise from, or --init groundtruth has no ground truth covering the
+/// IMU stream.
+EkfRunResult RunEkf(const io::AslDataset& dataset, const EkfRunOptions& options);
+
+/// Ground-truth metrics of a run (ATE on the per-sample poses, NEES on the covariance records).
+metrics::EkfMetrics EvaluateRun(const EkfRunResult& run,
+                                const metrics::GroundTruthInterpolator& ground_truth);
+
+/// Column header of sigma.csv for an error dimension of 15 or 9.
+std::string SigmaCsvHeader(int error_dim);
+
+/// Writes OUT/trajectory.tum, OUT/sigma.csv, OUT/updates.csv and, when `metrics` is given,
+/// OUT/metrics.yaml (docs/ekf.md, "Outputs"). Every file is formatted and checked before the
+/// first is written, and each is replaced atomically; io::OutputError otherwise.
+void WriteEkfOutputs(const std::filesystem::path& out_dir, const EkfRunResult& run,
+                     const metrics::EkfMetrics* metrics);
+
+}  // namespace dualspec::filter
