@@ -3,9 +3,13 @@
 
 #include <gtest/gtest.h>
 
+#include <sys/wait.h>
+
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <random>
+#include <sstream>
 #include <string>
 
 namespace dualspec::testing {
@@ -30,6 +34,26 @@ inline std::filesystem::path ScratchDir(const std::string& name) {
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
   return dir;
+}
+
+/// What one run of the built dualspec tool did.
+struct ToolRun {
+  int exit_code = -1;
+  std::string output;  ///< stdout and stderr
+};
+
+/// Runs `dualspec <args>` (args are passed to the shell as written), capturing its output in log.
+inline ToolRun RunTool(const std::string& args, const std::filesystem::path& log) {
+  const std::string command =
+      std::string(DUALSPEC_TOOL) + " " + args + " > '" + log.string() + "' 2>&1";
+  const int status = std::system(command.c_str());
+  ToolRun run;
+  run.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  std::ifstream in(log);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  run.output = ss.str();
+  return run;
 }
 
 }  // namespace dualspec::testing

@@ -23,23 +23,8 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct ToolRun {
-  int exit_code = -1;
-  std::string output;  // stdout and stderr
-};
-
-ToolRun RunTool(const std::string& args, const fs::path& log) {
-  const std::string command =
-      std::string(DUALSPEC_TOOL) + " " + args + " > '" + log.string() + "' 2>&1";
-  const int status = std::system(command.c_str());
-  ToolRun run;
-  run.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  std::ifstream in(log);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  run.output = ss.str();
-  return run;
-}
+using ::dualspec::testing::RunTool;
+using ::dualspec::testing::ToolRun;
 
 std::vector<std::string> ReadLines(const fs::path& file) {
   std::ifstream in(file);
