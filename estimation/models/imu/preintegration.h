@@ -151,6 +151,7 @@ class PreintegratedImu {
   Matrix96d bias_jacobian_ = Matrix96d::Zero();
   // Cov(error, noise of the last sample): that noise enters the next interval again.
   Matrix96d cross_last_sample_ = Matrix96d::Zero();
+  double last_half_dt_ = 0.0;  // half the length of the last interval, s
 
   int64_t start_t_ns_ = 0;
   int64_t end_t_ns_ = 0;
