@@ -6,3 +6,4 @@
 DECLARE_string(out);
 DECLARE_string(dataset);
 DECLARE_uint64(seed);
+DECLARE_string(board);

@@ -14,7 +14,6 @@
 #include "estimation/io/tum.h"
 
 DEFINE_string(camchain, "", "camchain.yaml to check (Kalibr layout)");
-DEFINE_string(board, "", "board.yaml to check");
 DEFINE_string(tum, "", "TUM trajectory file to check");
 
 namespace dualspec::app {
@@ -59,7 +58,7 @@ int Run() {
     std::cout << FLAGS_board << ": checkerboard " << board.cols << "x" << board.rows
               << " inner corners, " << board.square_size * 1000.0 << " mm squares"
               << (board.IsSymmetricUnder180()
-                      ? " (symmetric under a 180 degree turn: prefer an odd count on one axis)"
+                      ? " (symmetric under a 180 degree turn: prefer a board whose cols + rows is odd)"
                       : "")
               << "\n";
     ++checked;

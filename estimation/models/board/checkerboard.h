@@ -22,9 +22,10 @@ struct CheckerboardSpec {
   }
   /// All corners in K, row-major.
   std::vector<Eigen::Vector3d> CornersInBoard() const;
-  /// An even number of inner corners along both axes makes the pattern look the same after a
-  /// 180 degree turn, so a detector cannot tell which corner is the first one.
-  bool IsSymmetricUnder180() const { return cols % 2 == 0 && rows % 2 == 0; }
+  /// A 180 degree turn maps square (i, j) to (cols - i, rows - j), which has the same colour
+  /// when cols + rows is even (8x6, 9x7, ...): then the pattern looks the same turned, and a
+  /// detector cannot tell which corner is the first one. 9x6 or 8x7 boards are unambiguous.
+  bool IsSymmetricUnder180() const { return (cols + rows) % 2 == 0; }
   /// Empty when valid, else what is wrong (for error messages).
   std::string Validate() const;
 };
