@@ -1,0 +1,185 @@
+// dualspec calibrate: detects the board in SET/visible and SET/thermal, calibrates both cameras
+// and T_C1_C0 in one problem, and writes OUT/camchain.yaml, residuals.csv, corners.vnl,
+// report.html (and camchain_opencv.yml). See docs/calibration.md.
+#include <gflags/gflags.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <iostream>
+#include <optional>
+#include <sstream>
+#include <thread>
+
+#include "apps/command.h"
+#include "apps/common_flags.h"
+#include "calib/detect/image_set.h"
+#include "calib/dualspec/outputs.h"
+#include "calib/dualspec/problem.h"
+#include "estimation/io/board.h"
+#include "estimation/io/error.h"
+
+DEFINE_string(images, "", "calibration image set: SET/visible, SET/thermal, SET/board.yaml");
+DEFINE_string(model, "radtan5", "intrinsics model of both cameras: radtan5|radtan4|equidistant");
+DEFINE_double(min_coverage, 0.4,
+              "drop images whose board covers less of the frame than this (0..1)");
+DEFINE_string(format, "kalibr",
+              "kalibr: camchain.yaml; opencv: camchain.yaml and camchain_opencv.yml");
+DEFINE_string(robust_loss, "huber", "robust loss: huber|cauchy|none");
+DEFINE_double(robust_loss_px, 1.0, "scale of the robust loss (px)");
+DEFINE_double(outlier_k, 3.0, "k of the k-sigma corner outlier rejection; 0 disables it");
+DEFINE_string(thermal_polarity, "auto",
+              "thermal board appearance: auto|normal|inverted (normal: dark squares look dark)");
+DEFINE_double(uncertainty_range_m, 2.0,
+              "range of the point of the projection-uncertainty maps (m)");
+DEFINE_bool(report, true, "write report.html (needs python3-matplotlib)");
+DEFINE_string(report_script, "", "calibration_report.py (default: found beside the tool)");
+DEFINE_string(python, "", "Python 3 interpreter for the report (default /usr/bin/python3)");
+DEFINE_int32(threads, 0, "worker threads for detection and the solver; 0 = all cores");
+// --board is shared with `dualspec validate`, which defines it (one definition per binary).
+DECLARE_string(board);
+
+namespace dualspec::app {
+namespace {
+
+bool ParsePolarity(const std::string& name, calib::Polarity* polarity) {
+  if (name == "auto")
+    *polarity = calib::Polarity::kAuto;
+  else if (name == "normal")
+    *polarity = calib::Polarity::kNormal;
+  else if (name == "inverted")
+    *polarity = calib::Polarity::kInverted;
+  else
+    return false;
+  return true;
+}
+
+int UsageError(const std::string& message) {
+  std::cerr << "dualspec calibrate: " << message << ". See `dualspec calibrate --help`.\n";
+  return kExitUsage;
+}
+
+std::string ListStems(const std::vector<std::string>& stems) {
+  std::ostringstream out;
+  for (size_t i = 0; i < stems.size() && i < 8; ++i) out << (i ? ", " : "") << stems[i];
+  if (stems.size() > 8) out << ", ... (" << stems.size() << " in all)";
+  return out.str();
+}
+
+/// Detection failures that are the file's fault, not the board's.
+bool UnreadableImage(const calib::BoardObservation& obs) {
+  return !obs.found && obs.reason.rfind("unreadable image", 0) == 0;
+}
+
+int Run() {
+  if (FLAGS_images.empty()) return UsageError("--images SET is required");
+  if (FLAGS_out.empty()) return UsageError("--out OUT is required");
+  calib::CalibrationOptions options;
+  if (!calib::ParseIntrinsicsModel(FLAGS_model, &options.model))
+    return UsageError("--model must be radtan5, radtan4 or equidistant, not '" + FLAGS_model + "'");
+  if (!calib::ParseRobustLoss(FLAGS_robust_loss, &options.robust_loss))
+    return UsageError("--robust_loss must be huber, cauchy or none");
+  if (FLAGS_format != "kalibr" && FLAGS_format != "opencv")
+    return UsageError("--format must be kalibr or opencv");
+  if (!(FLAGS_min_coverage >= 0.0 && FLAGS_min_coverage <= 1.0))
+    return UsageError("--min_coverage must be in [0, 1]");
+  if (!(FLAGS_robust_loss_px > 0.0)) return UsageError("--robust_loss_px must be positive");
+  if (!(FLAGS_outlier_k >= 0.0)) return UsageError("--outlier_k must be >= 0");
+  if (!(FLAGS_uncertainty_range_m > 0.0)) return UsageError("--uncertainty_range_m must be > 0");
+  calib::ImageSetDetectionOptions detection;
+  if (!ParsePolarity(FLAGS_thermal_polarity, &detection.camera[1].polarity))
+    return UsageError("--thermal_polarity must be auto, normal or inverted");
+  const int threads = FLAGS_threads > 0
+                          ? FLAGS_threads
+                          : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  detection.num_threads = threads;
+  options.min_coverage = FLAGS_min_coverage;
+  options.robust_loss_px = FLAGS_robust_loss_px;
+  options.outlier_k = FLAGS_outlier_k;
+  options.uncertainty_range_m = FLAGS_uncertainty_range_m;
+  options.num_threads = threads;
+
+  std::optional<CheckerboardSpec> board;
+  if (!FLAGS_board.empty()) board = io::ReadBoard(FLAGS_board);
+  const calib::ImageSet set = calib::ListImageSet(FLAGS_images, board);
+  const std::filesystem::path board_file =
+      FLAGS_board.empty() ? set.root / "board.yaml" : std::filesystem::path(FLAGS_board);
+  std::cerr << "dualspec calibrate: " << set.NumImages(0) << " visible and " << set.NumImages(1)
+            << " thermal images, " << set.NumPairs() << " pairs; board " << set.board.cols << "x"
+            << set.board.rows << " (" << board_file.string() << ")\n";
+  for (int camera = 0; camera < 2; ++camera) {
+    const std::vector<std::string> unpaired = set.UnpairedStems(camera);
+    if (!unpaired.empty() && set.has_folder[1 - camera]) {
+      std::cerr << "warning: " << unpaired.size() << " stem" << (unpaired.size() == 1 ? "" : "s")
+                << " only in " << calib::CameraFolder(camera) << "/ (used for its intrinsics "
+                << "only): " << ListStems(unpaired) << "\n";
+    }
+  }
+
+  // A live counter on a terminal, a line per 10% in a log.
+  const bool terminal = ::isatty(STDERR_FILENO) != 0;
+  detection.progress = [terminal](const calib::DetectionProgress& p) {
+    const int step = std::max(1, p.total / 10);
+    if (!terminal && p.done % step != 0 && p.done != p.total) return;
+    std::cerr << (terminal ? "\r" : "") << "detecting " << p.done << "/" << p.total << ": visible "
+              << p.found[0] << "/" << p.images[0] << " found, thermal " << p.found[1] << "/"
+              << p.images[1] << " found" << (!terminal || p.done == p.total ? "\n" : "")
+              << std::flush;
+  };
+  const std::vector<calib::BoardObservation> observations = calib::DetectImageSet(set, detection);
+  std::cerr << calib::SummarizeDetections(observations) << "\n";
+  std::vector<std::string> unreadable;
+  for (const calib::BoardObservation& obs : observations)
+    if (UnreadableImage(obs)) unreadable.push_back(obs.image_path + ": " + obs.reason);
+  if (!unreadable.empty()) {
+    std::cerr << "dualspec calibrate: error: " << unreadable.size() << " unreadable image"
+              << (unreadable.size() == 1 ? "" : "s") << ":\n";
+    for (const std::string& line : unreadable) std::cerr << "  " << line << "\n";
+    std::cerr << "Fix or remove them; nothing was written.\n";
+    return kExitBadInput;
+  }
+
+  calib::CalibrationResult result;
+  try {
+    result = calib::Calibrate(observations, set.board, options);
+  } catch (const calib::CalibrationInputError& e) {
+    std::cerr << "dualspec calibrate: error: " << e.what() << "\nNothing was written.\n";
+    return kExitBadInput;
+  }
+
+  calib::OutputOptions output;
+  output.opencv = FLAGS_format == "opencv";
+  output.report = FLAGS_report;
+  output.report_script = FLAGS_report_script;
+  output.python = FLAGS_python;
+  output.set_dir = set.root;
+  calib::WriteCalibrationOutputs(result, FLAGS_out, output);
+
+  std::cout << calib::SummarizeCalibration(result);
+  const std::filesystem::path out = FLAGS_out;
+  std::cout << "wrote " << (out / "camchain.yaml").string() << ", residuals.csv, corners.vnl"
+            << (output.opencv ? ", camchain_opencv.yml" : "")
+            << (output.report ? ", report.html" : "") << " (" << result.solve_seconds
+            << " s solve)\n";
+  return kExitOk;
+}
+
+}  // namespace
+
+DUALSPEC_REGISTER_COMMAND(
+    calibrate, "calibrate", "calibrate a visible + thermal camera pair from checkerboard images",
+    "dualspec calibrate --images SET --out OUT [--model radtan5|radtan4|equidistant]\n"
+    "    [--min_coverage 0.4] [--board FILE] [--format kalibr|opencv] [--robust_loss_px 1]\n"
+    "    [--outlier_k 3] [--thermal_polarity auto|normal|inverted] [--report=false]\n\n"
+    "Detects the board in SET/visible/<stem>.* and SET/thermal/<stem>.* (same stem = same\n"
+    "instant), calibrates both cameras' intrinsics and T_C1_C0 in one problem with robust loss\n"
+    "and k-sigma outlier rejection, and writes OUT/camchain.yaml (Kalibr layout, sigmas as extra\n"
+    "keys), residuals.csv, corners.vnl (mrcal's format), report.html and, with --format opencv,\n"
+    "camchain_opencv.yml. A set with one folder calibrates that camera alone. Bad input exits 2\n"
+    "and writes nothing (docs/calibration.md).",
+    {"images", "out", "model", "min_coverage", "board", "format", "robust_loss", "robust_loss_px",
+     "outlier_k", "thermal_polarity", "uncertainty_range_m", "report", "report_script", "python",
+     "threads"},
+    Run);
+
+}  // namespace dualspec::app

@@ -1,0 +1,525 @@
+#include "calib/detect/corner_model.h"
+
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <vector>
+
+namespace dualspec::calib {
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+constexpr double kInvSqrt2 = 0.70710678118654752440;
+constexpr double kInvSqrt2Pi = 0.39894228040143267794;  // 1 / sqrt(2 pi)
+// Beyond this many sigmas from an edge its blur is below 1e-8: the saddle is a product there.
+constexpr double kFarFromEdge = 6.0;
+// Edge normals closer to parallel than this (|cos| of their angle) give no usable corner.
+constexpr double kMaxAbsRho = 0.97;
+
+// Gauss-Legendre nodes and weights on [-1, 1].
+struct GaussLegendre {
+  int n;
+  std::array<double, 12> x;
+  std::array<double, 12> w;
+};
+
+const GaussLegendre& Nodes(int n) {
+  static const std::array<GaussLegendre, 6> table = [] {
+    std::array<GaussLegendre, 6> t{};
+    t[0] = {1, {0.0}, {2.0}};
+    t[1] = {2, {-0.5773502691896257, 0.5773502691896257}, {1.0, 1.0}};
+    t[2] = {3,
+            {-0.7745966692414834, 0.0, 0.7745966692414834},
+            {0.5555555555555556, 0.8888888888888888, 0.5555555555555556}};
+    t[3] = {4,
+            {-0.8611363115940526, -0.3399810435848563, 0.3399810435848563, 0.8611363115940526},
+            {0.3478548451374538, 0.6521451548625461, 0.6521451548625461, 0.3478548451374538}};
+    t[4] = {5,
+            {-0.9061798459386640, -0.5384693101056831, 0.0, 0.5384693101056831, 0.9061798459386640},
+            {0.2369268850561891, 0.4786286704993665, 0.5688888888888889, 0.4786286704993665,
+             0.2369268850561891}};
+    // 12 points for the Phi2 integral over the angle.
+    t[5] = {12,
+            {-0.9815606342467192, -0.9041172563704749, -0.7699026741943047, -0.5873179542866175,
+             -0.3678314989981802, -0.1252334085114689, 0.1252334085114689, 0.3678314989981802,
+             0.5873179542866175, 0.7699026741943047, 0.9041172563704749, 0.9815606342467192},
+            {0.0471753363865118, 0.1069393259953184, 0.1600783285433462, 0.2031674267230659,
+             0.2334925365383548, 0.2491470458134028, 0.2491470458134028, 0.2334925365383548,
+             0.2031674267230659, 0.1600783285433462, 0.1069393259953184, 0.0471753363865118}};
+    return t;
+  }();
+  return n >= 1 && n <= 5 ? table[n - 1] : table[5];
+}
+
+// Everything of the blurred saddle that depends on rho only.
+struct RhoTerms {
+  double rho = 0.0;
+  double inv_sqrt2_one_minus = 0.0;  // 1 / sqrt(2 (1 - rho^2))
+  double half_inv_one_minus = 0.0;   // 1 / (2 (1 - rho^2))
+  double density_norm = 0.0;         // 1 / (2 pi sqrt(1 - rho^2))
+  int n = 0;
+  std::array<double, 12> sin_t{};
+  std::array<double, 12> half_inv_cos2{};  // 1 / (2 cos^2 t)
+  std::array<double, 12> weight{};         // (2 / pi) * quadrature weight on [0, asin rho]
+
+  explicit RhoTerms(double r) : rho(r) {
+    const double one_minus = 1.0 - rho * rho;
+    inv_sqrt2_one_minus = 1.0 / std::sqrt(2.0 * one_minus);
+    half_inv_one_minus = 0.5 / one_minus;
+    density_norm = 1.0 / (2.0 * kPi * std::sqrt(one_minus));
+    const double upper = std::asin(rho);
+    if (std::abs(upper) < 1e-15) return;  // perpendicular edges: the saddle is a product
+    const GaussLegendre& gl = Nodes(12);
+    n = gl.n;
+    for (int k = 0; k < n; ++k) {
+      const double t = 0.5 * upper * (gl.x[k] + 1.0);
+      const double c = std::cos(t);
+      sin_t[k] = std::sin(t);
+      half_inv_cos2[k] = 0.5 / (c * c);
+      weight[k] = (2.0 / kPi) * 0.5 * upper * gl.w[k];
+    }
+  }
+};
+
+struct Saddle {
+  double value, d_a, d_b, d_rho;
+};
+
+// S = E[sign(a - Z1) sign(b - Z2)] = erf(a/sqrt2) erf(b/sqrt2) + (2/pi) int_0^asin(rho)
+// exp(-(a^2 + b^2 - 2ab sin t) / (2 cos^2 t)) dt, from Phi2 = Phi(a) Phi(b) + int_0^rho phi2 and
+// dPhi2/drho = phi2. Derivatives in closed form: dPhi2/da = phi(a) Phi((b - rho a)/sqrt(1-rho^2)).
+Saddle EvaluateSaddle(double a, double b, const RhoTerms& r) {
+  const double ea = std::erf(a * kInvSqrt2);
+  const double eb = std::erf(b * kInvSqrt2);
+  if (std::abs(a) > kFarFromEdge || std::abs(b) > kFarFromEdge) {
+    // Far from one edge the other edge's profile is all that is left (terms below 1e-8).
+    const double da =
+        std::abs(a) > kFarFromEdge ? 0.0 : 2.0 * kInvSqrt2Pi * std::exp(-0.5 * a * a) * eb;
+    const double db =
+        std::abs(b) > kFarFromEdge ? 0.0 : 2.0 * kInvSqrt2Pi * std::exp(-0.5 * b * b) * ea;
+    return {ea * eb, da, db, 0.0};
+  }
+  double integral = 0.0;
+  const double a2b2 = a * a + b * b;
+  const double two_ab = 2.0 * a * b;
+  for (int k = 0; k < r.n; ++k) {
+    integral += r.weight[k] * std::exp(-(a2b2 - two_ab * r.sin_t[k]) * r.half_inv_cos2[k]);
+  }
+  Saddle s;
+  s.value = ea * eb + integral;
+  s.d_a = 2.0 * kInvSqrt2Pi * std::exp(-0.5 * a * a) *
+          std::erf((b - r.rho * a) * r.inv_sqrt2_one_minus);
+  s.d_b = 2.0 * kInvSqrt2Pi * std::exp(-0.5 * b * b) *
+          std::erf((a - r.rho * b) * r.inv_sqrt2_one_minus);
+  s.d_rho = 4.0 * r.density_norm * std::exp(-(a2b2 - two_ab * r.rho) * r.half_inv_one_minus);
+  return s;
+}
+
+// Parameters: corner (2), edge normal angles (2), blur sigma, level, level gradient (2),
+// half contrast, contrast gradient (2), curvatures of contrast and level (3 each).
+enum Param {
+  kCx,
+  kCy,
+  kTheta1,
+  kTheta2,
+  kSigma,
+  kLevel,
+  kGx,
+  kGy,
+  kContrast,
+  kHx,
+  kHy,
+  kCxx,  // curvature of the contrast
+  kCxy,
+  kCyy,
+  kLxx,  // curvature of the level
+  kLxy,
+  kLyy,
+  kNumParams
+};
+using Vec = Eigen::Matrix<double, kNumParams, 1>;
+using Mat = Eigen::Matrix<double, kNumParams, kNumParams>;
+using Row = Eigen::Matrix<double, 1, kNumParams>;
+
+struct Pixel {
+  Eigen::Vector2d p;  // pixel centre
+  double value;
+};
+
+class Problem {
+ public:
+  Problem(std::vector<Pixel> pixels, Eigen::Vector2d origin, double scale, int quadrature)
+      : pixels_(std::move(pixels)), origin_(origin), inv_scale_(1.0 / scale) {
+    const GaussLegendre& gl = Nodes(std::clamp(quadrature, 1, 5));
+    for (int i = 0; i < gl.n; ++i) {
+      for (int j = 0; j < gl.n; ++j) {
+        offsets_.emplace_back(0.5 * gl.x[i], 0.5 * gl.x[j]);
+        weights_.push_back(0.25 * gl.w[i] * gl.w[j]);
+      }
+    }
+  }
+
+  int size() const { return static_cast<int>(pixels_.size()); }
+  const std::vector<Pixel>& pixels() const { return pixels_; }
+
+  // Model minus data per pixel and, when jacobian is given, its rows.
+  void Evaluate(const Vec& x, std::vector<double>* residuals, std::vector<Row>* jacobian) const {
+    const Eigen::Vector2d c(x[kCx], x[kCy]);
+    const Eigen::Vector2d n1(std::cos(x[kTheta1]), std::sin(x[kTheta1]));
+    const Eigen::Vector2d n2(std::cos(x[kTheta2]), std::sin(x[kTheta2]));
+    const Eigen::Vector2d n1_perp(-n1.y(), n1.x());
+    const Eigen::Vector2d n2_perp(-n2.y(), n2.x());
+    const double sigma = x[kSigma];
+    const double inv_sigma = 1.0 / sigma;
+    const RhoTerms rho(n1.dot(n2));
+    const double d_rho_d_theta1 = -std::sin(x[kTheta1] - x[kTheta2]);
+    residuals->resize(pixels_.size());
+    if (jacobian) jacobian->resize(pixels_.size());
+    for (size_t i = 0; i < pixels_.size(); ++i) {
+      double value = 0.0;
+      Row row = Row::Zero();
+      for (size_t k = 0; k < offsets_.size(); ++k) {
+        const Eigen::Vector2d p = pixels_[i].p + offsets_[k];
+        const Eigen::Vector2d q = p - c;
+        const Eigen::Vector2d g = (p - origin_) * inv_scale_;  // gradients in window units
+        const double a = n1.dot(q) * inv_sigma;
+        const double b = n2.dot(q) * inv_sigma;
+        const Saddle s = EvaluateSaddle(a, b, rho);
+        const double gxx = g.x() * g.x(), gxy = g.x() * g.y(), gyy = g.y() * g.y();
+        const double contrast = x[kContrast] + x[kHx] * g.x() + x[kHy] * g.y() + x[kCxx] * gxx +
+                                x[kCxy] * gxy + x[kCyy] * gyy;
+        const double level = x[kLevel] + x[kGx] * g.x() + x[kGy] * g.y() + x[kLxx] * gxx +
+                             x[kLxy] * gxy + x[kLyy] * gyy;
+        const double w = weights_[k];
+        value += w * (level + contrast * s.value);
+        if (!jacobian) continue;
+        const double wc = w * contrast;
+        const Eigen::Vector2d d_c = -(s.d_a * n1 + s.d_b * n2) * inv_sigma;
+        row[kCx] += wc * d_c.x();
+        row[kCy] += wc * d_c.y();
+        row[kTheta1] += wc * (s.d_a * n1_perp.dot(q) * inv_sigma + s.d_rho * d_rho_d_theta1);
+        row[kTheta2] += wc * (s.d_b * n2_perp.dot(q) * inv_sigma - s.d_rho * d_rho_d_theta1);
+        row[kSigma] += wc * -(s.d_a * a + s.d_b * b) * inv_sigma;
+        row[kLevel] += w;
+        row[kGx] += w * g.x();
+        row[kGy] += w * g.y();
+        row[kContrast] += w * s.value;
+        row[kHx] += w * s.value * g.x();
+        row[kHy] += w * s.value * g.y();
+        row[kCxx] += w * s.value * gxx;
+        row[kCxy] += w * s.value * gxy;
+        row[kCyy] += w * s.value * gyy;
+        row[kLxx] += w * gxx;
+        row[kLxy] += w * gxy;
+        row[kLyy] += w * gyy;
+      }
+      (*residuals)[i] = value - pixels_[i].value;
+      if (jacobian) (*jacobian)[i] = row;
+    }
+  }
+
+ private:
+  std::vector<Pixel> pixels_;
+  Eigen::Vector2d origin_;
+  double inv_scale_;
+  std::vector<Eigen::Vector2d> offsets_;
+  std::vector<double> weights_;
+};
+
+double RobustScale(const std::vector<double>& residuals) {
+  std::vector<double> abs(residuals.size());
+  for (size_t i = 0; i < residuals.size(); ++i) abs[i] = std::abs(residuals[i]);
+  if (abs.empty()) return 1.0;
+  const size_t mid = abs.size() / 2;
+  std::nth_element(abs.begin(), abs.begin() + mid, abs.end());
+  return 1.4826 * abs[mid];
+}
+
+// Huber cost and IRLS weights at a fixed scale; threshold <= 0 is plain least squares.
+double HuberCost(const std::vector<double>& r, double threshold, std::vector<double>* weights) {
+  double cost = 0.0;
+  if (weights) weights->resize(r.size());
+  for (size_t i = 0; i < r.size(); ++i) {
+    const double e = std::abs(r[i]);
+    if (threshold <= 0.0 || e <= threshold) {
+      cost += 0.5 * e * e;
+      if (weights) (*weights)[i] = 1.0;
+    } else {
+      cost += threshold * (e - 0.5 * threshold);
+      if (weights) (*weights)[i] = threshold / e;
+    }
+  }
+  return cost;
+}
+
+std::vector<Pixel> CollectPixels(const cv::Mat& image, const CornerWindow& window,
+                                 const Eigen::Vector2d& n1, const Eigen::Vector2d& n2) {
+  std::vector<Pixel> pixels;
+  const double reach = std::max(window.half_width1, window.half_width2) /
+                       std::max(0.2, std::abs(n1.x() * n2.y() - n1.y() * n2.x()));
+  const int u0 = std::max(0, static_cast<int>(std::floor(window.centre.x() - reach)));
+  const int u1 = std::min(image.cols - 1, static_cast<int>(std::ceil(window.centre.x() + reach)));
+  const int v0 = std::max(0, static_cast<int>(std::floor(window.centre.y() - reach)));
+  const int v1 = std::min(image.rows - 1, static_cast<int>(std::ceil(window.centre.y() + reach)));
+  for (int v = v0; v <= v1; ++v) {
+    for (int u = u0; u <= u1; ++u) {
+      const Eigen::Vector2d p(u, v);
+      const Eigen::Vector2d d = p - window.centre;
+      if (std::abs(n1.dot(d)) > window.half_width1 || std::abs(n2.dot(d)) > window.half_width2) {
+        continue;
+      }
+      const double value = image.depth() == CV_64F ? image.at<double>(v, u)
+                                                   : static_cast<double>(image.at<float>(v, u));
+      if (!std::isfinite(value)) continue;
+      pixels.push_back({p, value});
+    }
+  }
+  return pixels;
+}
+
+Eigen::Vector2d Normal(const Eigen::Vector2d& direction) {
+  return Eigen::Vector2d(-direction.y(), direction.x()).normalized();
+}
+
+// One fit on a fixed set of pixels, starting from x (geometry given, linear parts solved first).
+CornerModelFit FitOnce(const Problem& problem, const CornerWindow& window,
+                       const CornerModelOptions& options, Vec* x) {
+  CornerModelFit fit;
+  fit.num_pixels = problem.size();
+  std::array<bool, kNumParams> active;
+  active.fill(true);
+  // Small windows (tiny squares) cannot carry every parameter: the gradients go first. An
+  // unmodelled level gradient does not move the corner to first order; an unmodelled contrast
+  // gradient h does, by about (|h| / contrast) sigma^2 (~0.01 px for uneven heating on 80x60).
+  if (!options.fit_level_gradient || problem.size() < options.min_pixels_for_level_gradient) {
+    active[kGx] = active[kGy] = false;
+  }
+  if (!options.fit_contrast_gradient || problem.size() < options.min_pixels_for_contrast_gradient) {
+    active[kHx] = active[kHy] = false;
+  }
+  // A steep heat spot also curves the contrast and the level inside one window; with a strong
+  // contrast gradient that curvature would move the corner outwards (measured: up to 0.02 px).
+  if (!options.fit_curvature || !active[kHx] ||
+      problem.size() < options.min_pixels_for_curvature) {
+    active[kCxx] = active[kCxy] = active[kCyy] = false;
+    active[kLxx] = active[kLxy] = active[kLyy] = false;
+  }
+  if (options.fixed_blur_sigma > 0.0) active[kSigma] = false;
+  const int num_active = static_cast<int>(std::count(active.begin(), active.end(), true));
+  if (problem.size() < num_active + 4) {
+    fit.failure = "window too small (" + std::to_string(problem.size()) + " pixels)";
+    return fit;
+  }
+
+  std::vector<double> r;
+  std::vector<Row> J;
+  // Linear parameters for the starting geometry (the model is linear in them).
+  {
+    problem.Evaluate(*x, &r, &J);
+    Mat H = Mat::Zero();
+    Vec g = Vec::Zero();
+    for (size_t i = 0; i < r.size(); ++i) {
+      H.noalias() += J[i].transpose() * J[i];
+      g.noalias() += J[i].transpose() * r[i];
+    }
+    constexpr int kNumLinear = 12;
+    const int linear[kNumLinear] = {kLevel, kGx,  kGy,  kContrast, kHx,  kHy,
+                                    kCxx,   kCxy, kCyy, kLxx,      kLxy, kLyy};
+    Eigen::Matrix<double, kNumLinear, kNumLinear> Hl =
+        Eigen::Matrix<double, kNumLinear, kNumLinear>::Identity();
+    Eigen::Matrix<double, kNumLinear, 1> gl = Eigen::Matrix<double, kNumLinear, 1>::Zero();
+    for (int i = 0; i < kNumLinear; ++i) {
+      if (!active[linear[i]]) continue;
+      gl[i] = g[linear[i]];
+      for (int j = 0; j < kNumLinear; ++j) {
+        if (active[linear[j]]) Hl(i, j) = H(linear[i], linear[j]);
+      }
+    }
+    const Eigen::Matrix<double, kNumLinear, 1> step = Hl.ldlt().solve(-gl);
+    if (step.allFinite()) {
+      for (int i = 0; i < kNumLinear; ++i) (*x)[linear[i]] += step[i];
+    }
+  }
+
+  problem.Evaluate(*x, &r, &J);
+  double scale = std::max(RobustScale(r), 1e-9);
+  double threshold = options.huber_threshold * scale;
+  std::vector<double> weights;
+  double cost = HuberCost(r, threshold, &weights);
+  double lambda = 1e-3;
+  bool converged = false;
+  double last_shift = std::numeric_limits<double>::infinity();
+  int iteration = 0;
+  Mat H;
+  for (; iteration < options.max_iterations && !converged; ++iteration) {
+    H.setZero();
+    Vec g = Vec::Zero();
+    for (size_t i = 0; i < r.size(); ++i) {
+      H.noalias() += weights[i] * J[i].transpose() * J[i];
+      g.noalias() += weights[i] * J[i].transpose() * r[i];
+    }
+    for (int p = 0; p < kNumParams; ++p) {
+      if (active[p]) continue;
+      H.row(p).setZero();
+      H.col(p).setZero();
+      H(p, p) = 1.0;
+      g[p] = 0.0;
+    }
+    bool accepted = false;
+    while (!accepted && lambda < 1e12) {
+      Mat damped = H;
+      for (int p = 0; p < kNumParams; ++p) damped(p, p) += lambda * std::max(H(p, p), 1e-12);
+      const Vec step = damped.ldlt().solve(-g);
+      if (!step.allFinite()) {
+        lambda *= 10.0;
+        continue;
+      }
+      Vec candidate = *x + step;
+      candidate[kSigma] = std::max(candidate[kSigma], 0.05);
+      const double rho = std::cos(candidate[kTheta1] - candidate[kTheta2]);
+      if (std::abs(rho) >= kMaxAbsRho) {
+        lambda *= 10.0;
+        continue;
+      }
+      std::vector<double> r_candidate;
+      problem.Evaluate(candidate, &r_candidate, nullptr);
+      const double cost_candidate = HuberCost(r_candidate, threshold, nullptr);
+      if (cost_candidate <= cost) {
+        const double shift = step.head<2>().norm();
+        last_shift = shift;
+        const double decrease = (cost - cost_candidate) / std::max(cost, 1e-300);
+        *x = candidate;
+        problem.Evaluate(*x, &r, &J);
+        // The robust scale follows the residuals; the costs compared inside one step share it.
+        scale = std::max(RobustScale(r), 1e-9);
+        threshold = options.huber_threshold * scale;
+        cost = HuberCost(r, threshold, &weights);
+        lambda = std::max(lambda * 0.3, 1e-9);
+        accepted = true;
+        if (shift < 1e-6 && decrease < 1e-9) converged = true;
+      } else {
+        lambda *= 10.0;
+      }
+    }
+    if (!accepted) converged = true;  // no step lowers the cost: a minimum at this precision
+  }
+  fit.iterations = iteration;
+  // Out of iterations while creeping along a flat valley of the nuisance parameters: the
+  // corner itself has settled.
+  if (!converged && last_shift < 1e-4) converged = true;
+
+  // Covariance of the estimate from the weighted normal equations at the solution.
+  H.setZero();
+  double weighted_sq = 0.0, weight_sum = 0.0, sq = 0.0;
+  for (size_t i = 0; i < r.size(); ++i) {
+    H.noalias() += weights[i] * J[i].transpose() * J[i];
+    weighted_sq += weights[i] * r[i] * r[i];
+    weight_sum += weights[i];
+    sq += r[i] * r[i];
+  }
+  for (int p = 0; p < kNumParams; ++p) {
+    if (active[p]) continue;
+    H.row(p).setZero();
+    H.col(p).setZero();
+    H(p, p) = 1.0;
+  }
+  const double dof = std::max(1.0, weight_sum - num_active);
+  const double s2 = weighted_sq / dof;
+  const Mat covariance = s2 * H.inverse();
+  fit.corner = x->head<2>();
+  fit.covariance = covariance.topLeftCorner<2, 2>();
+  fit.sigma_px = std::sqrt(0.5 * fit.covariance.trace());
+  fit.blur_sigma = (*x)[kSigma];
+  fit.contrast = 2.0 * std::abs((*x)[kContrast]);
+  fit.noise_rms = std::sqrt(sq / r.size());
+  // Angle between the two edges as lines (the same as between their normals), 0..90 degrees.
+  fit.edge_angle_deg =
+      std::acos(std::clamp(std::abs(std::cos((*x)[kTheta1] - (*x)[kTheta2])), 0.0, 1.0)) * 180.0 /
+      kPi;
+
+  const Eigen::Vector2d n1(std::cos((*x)[kTheta1]), std::sin((*x)[kTheta1]));
+  const Eigen::Vector2d n2(std::cos((*x)[kTheta2]), std::sin((*x)[kTheta2]));
+  const Eigen::Vector2d d = fit.corner - window.centre;
+  if (!x->allFinite() || !fit.covariance.allFinite() || !(fit.sigma_px >= 0.0)) {
+    fit.failure = "fit diverged";
+  } else if (!converged) {
+    fit.failure = "fit did not converge";
+  } else if (std::abs(n1.dot(d)) > 0.8 * window.half_width1 ||
+             std::abs(n2.dot(d)) > 0.8 * window.half_width2) {
+    fit.failure = "corner left the window";
+  } else if (fit.blur_sigma > std::max(window.half_width1, window.half_width2)) {
+    fit.failure = "blur wider than the window";
+  } else if (std::abs((*x)[kContrast]) < 3.0 * std::sqrt(s2)) {
+    fit.failure = "no contrast";
+  } else {
+    fit.ok = true;
+  }
+  return fit;
+}
+
+}  // namespace
+
+double BlurredSaddle(double a, double b, double rho) {
+  return EvaluateSaddle(a, b, RhoTerms(rho)).value;
+}
+
+CornerModelFit FitCornerModel(const cv::Mat& image, const CornerWindow& window_in,
+                              const CornerModelOptions& options) {
+  CornerModelFit fit;
+  if (image.empty() || image.channels() != 1 ||
+      (image.depth() != CV_32F && image.depth() != CV_64F)) {
+    fit.failure = "needs a single-channel float image";
+    return fit;
+  }
+  if (!window_in.centre.allFinite() || !window_in.edge1.allFinite() ||
+      !window_in.edge2.allFinite() || window_in.edge1.norm() < 1e-9 ||
+      window_in.edge2.norm() < 1e-9 || !(window_in.half_width1 > 0.0) ||
+      !(window_in.half_width2 > 0.0)) {
+    fit.failure = "bad window";
+    return fit;
+  }
+  CornerWindow window = window_in;
+  const Eigen::Vector2d n1 = Normal(window.edge1);
+  const Eigen::Vector2d n2 = Normal(window.edge2);
+  if (std::abs(n1.dot(n2)) >= kMaxAbsRho) {
+    fit.failure = "edges nearly parallel";
+    return fit;
+  }
+  Vec x = Vec::Zero();
+  x[kCx] = window.centre.x();
+  x[kCy] = window.centre.y();
+  x[kTheta1] = std::atan2(n1.y(), n1.x());
+  x[kTheta2] = std::atan2(n2.y(), n2.x());
+  x[kSigma] =
+      options.fixed_blur_sigma > 0.0 ? options.fixed_blur_sigma : options.initial_blur_sigma;
+  const Eigen::Vector2d start = window.centre;
+  for (int round = 0; round < 3; ++round) {
+    const double scale = std::max(window.half_width1, window.half_width2);
+    const Problem problem(CollectPixels(image, window, n1, n2), window.centre, scale,
+                          options.pixel_quadrature);
+    // Gradient parameters are per window unit: re-express them for the new window.
+    Vec x_round = x;
+    fit = FitOnce(problem, window, options, &x_round);
+    if (!x_round.allFinite()) break;
+    const double moved = (x_round.head<2>() - window.centre).norm();
+    x = x_round;
+    if ((x.head<2>() - start).norm() > options.max_shift_px) {
+      fit.ok = false;
+      fit.failure = "corner moved too far from the detection";
+      return fit;
+    }
+    if (moved <= options.recenter_shift_px || !fit.ok) break;
+    // Re-centre the window on the estimate so that it stays balanced around the corner.
+    window.centre = x.head<2>();
+    for (int p = kLevel; p < kNumParams; ++p) {
+      if (p != kContrast) x[p] = 0.0;  // re-solved linearly in the next round
+    }
+  }
+  return fit;
+}
+
+}  // namespace dualspec::calib

@@ -1,0 +1,130 @@
+// Residuals and parameterisations of the dual-spectrum checkerboard calibration
+// (docs/calibration.md).
+//
+// Parameter blocks:
+//   intrinsics   CameraModel<double>::kNumParams doubles, the shared model's own layout
+//                (PinholeRadtan: fx fy cx cy k1 k2 p1 p2 k3; PinholeEquidistant: fx fy cx cy
+//                k1..k4)
+//   pose         7 doubles [qx qy qz qw px py pz]: an SE3 in Eigen's quaternion memory order, on
+//                the manifold EigenQuaternionManifold x EuclideanManifold<3> (NewPoseManifold)
+// The board pose of an instant is T_C0_K (K = board frame, docs/conventions.md); the extrinsic is
+// T_C1_C0. A corner seen by the reference camera C0 goes K -> C0; one seen by C1 goes
+// K -> C0 -> C1.
+#pragma once
+
+#include <ceres/autodiff_cost_function.h>
+#include <ceres/manifold.h>
+#include <ceres/product_manifold.h>
+
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <memory>
+
+#include "estimation/models/camera/camera.h"
+#include "estimation/models/geometry/se3.h"
+
+namespace dualspec::calib {
+
+/// Size of a pose parameter block: quaternion x y z w, then translation.
+inline constexpr int kPoseBlockSize = 7;
+/// Size of its tangent space: rotation (Ceres' left perturbation, see PoseTangentToRightPhi), then
+/// translation.
+inline constexpr int kPoseTangentSize = 6;
+
+/// View of a 7-double pose block as an SE3 (the block holds a unit quaternion; SE3 renormalises).
+template <typename T>
+SE3<T> PoseFromBlock(const T* block) {
+  const Eigen::Map<const Eigen::Quaternion<T>> q(block);
+  const Eigen::Map<const Vec3<T>> p(block + 4);
+  return SE3<T>(Eigen::Quaternion<T>(q), Vec3<T>(p));
+}
+
+inline void PoseToBlock(const SE3d& pose, double* block) {
+  Eigen::Map<Eigen::Quaterniond> q(block);
+  Eigen::Map<Eigen::Vector3d> p(block + 4);
+  q = pose.rotation();
+  p = pose.translation();
+}
+
+/// Reprojection of one board corner, whitened by its 1-sigma:
+///   r = (Project(T_C_K * p_K) - observed) / sigma,  T_C_K = T_C0_K or T_C1_C0 * T_C0_K.
+/// CameraModel is a shared model template (PinholeRadtan, PinholeEquidistant); the projection runs
+/// on ceres::Jet for autodiff. Evaluation fails (returns false) where the model has no valid
+/// projection, which makes Ceres reject that step.
+template <template <typename> class CameraModel>
+class BoardCornerReprojection {
+ public:
+  static constexpr int kNumIntrinsics = CameraModel<double>::kNumParams;
+
+  BoardCornerReprojection(const Eigen::Vector3d& p_K, const Eigen::Vector2d& observed_px,
+                          double sigma_px)
+      : p_K_(p_K), observed_px_(observed_px), inv_sigma_(1.0 / sigma_px) {}
+
+  /// Corner seen by the reference camera: blocks (intrinsics, T_C0_K).
+  template <typename T>
+  bool operator()(const T* intrinsics, const T* pose_C0_K, T* residual) const {
+    return Evaluate(intrinsics, PoseFromBlock(pose_C0_K), residual);
+  }
+
+  /// Corner seen by camera 1: blocks (intrinsics of C1, T_C0_K, T_C1_C0).
+  template <typename T>
+  bool operator()(const T* intrinsics, const T* pose_C0_K, const T* pose_C1_C0, T* residual) const {
+    return Evaluate(intrinsics, PoseFromBlock(pose_C1_C0) * PoseFromBlock(pose_C0_K), residual);
+  }
+
+  /// Cost function for a corner of the reference camera (blocks intrinsics, T_C0_K).
+  static ceres::CostFunction* Create(const Eigen::Vector3d& p_K, const Eigen::Vector2d& observed_px,
+                                     double sigma_px) {
+    return new ceres::AutoDiffCostFunction<BoardCornerReprojection, 2, kNumIntrinsics,
+                                           kPoseBlockSize>(
+        new BoardCornerReprojection(p_K, observed_px, sigma_px));
+  }
+
+  /// Cost function for a corner of camera 1 (blocks intrinsics, T_C0_K, T_C1_C0).
+  static ceres::CostFunction* CreateThroughExtrinsic(const Eigen::Vector3d& p_K,
+                                                     const Eigen::Vector2d& observed_px,
+                                                     double sigma_px) {
+    return new ceres::AutoDiffCostFunction<BoardCornerReprojection, 2, kNumIntrinsics,
+                                           kPoseBlockSize, kPoseBlockSize>(
+        new BoardCornerReprojection(p_K, observed_px, sigma_px));
+  }
+
+ private:
+  template <typename T>
+  bool Evaluate(const T* intrinsics, const SE3<T>& T_C_K, T* residual) const {
+    Vec2<T> pixel;
+    if (!ProjectWithParams<CameraModel>(intrinsics, Vec3<T>(T_C_K * p_K_.cast<T>()), &pixel))
+      return false;
+    residual[0] = (pixel.x() - T(observed_px_.x())) * T(inv_sigma_);
+    residual[1] = (pixel.y() - T(observed_px_.y())) * T(inv_sigma_);
+    return true;
+  }
+
+  Eigen::Vector3d p_K_;
+  Eigen::Vector2d observed_px_;
+  double inv_sigma_;
+};
+
+using PoseManifold =
+    ceres::ProductManifold<ceres::EigenQuaternionManifold, ceres::EuclideanManifold<3>>;
+
+/// Manifold of a 7-double pose block (Problem::SetManifold takes ownership).
+inline ceres::Manifold* NewPoseManifold() { return new PoseManifold(); }
+
+/// Manifold of a radtan intrinsics block with k3 (index 8) held at its value, for the
+/// 4-coefficient radtan model.
+inline ceres::Manifold* NewRadtan4Manifold() {
+  return new ceres::SubsetManifold(PinholeRadtan<double>::kNumParams, {8});
+}
+
+/// Jacobian G of the right rotation vector and translation [phi_R; p] of a pose with respect to
+/// the tangent of PoseManifold at that pose. Ceres' quaternion Plus is q' = [cos|d|, sin|d| d/|d|]
+/// * q, a left rotation by 2d, so phi_R = 2 R^T d (R Exp(phi_R) = Exp(2d) R). Covariances in
+/// the tangent map as G C G^T.
+inline Eigen::Matrix<double, 6, 6> PoseTangentToRightPhi(const SE3d& pose) {
+  Eigen::Matrix<double, 6, 6> G = Eigen::Matrix<double, 6, 6>::Identity();
+  G.topLeftCorner<3, 3>() = 2.0 * pose.R().transpose();
+  return G;
+}
+
+}  // namespace dualspec::calib
