@@ -1,5 +1,7 @@
 #include "calib/detect/checkerboard_detector.h"
 
+#include <Eigen/LU>
+#include <Eigen/QR>
 #include <algorithm>
 #include <array>
 #include <chrono>
@@ -443,7 +445,8 @@ std::string DiagnoseFailure(const std::vector<cv::Mat>& images8, const Checkerbo
       b = std::min(meta.cols, meta.rows);
     }
   }
-  if (a == 0) return "";
+  // Small grids turn up in clutter and noise; only a good part of a board says something.
+  if (a * b < std::max(9, board.NumCorners() / 3)) return "";
   const int want_a = std::max(board.cols, board.rows), want_b = std::min(board.cols, board.rows);
   std::ostringstream why;
   const std::string expected = std::to_string(board.cols) + "x" + std::to_string(board.rows);
@@ -560,6 +563,42 @@ CornerWindow WindowAt(const std::vector<Eigen::Vector2d>& corners, const Checker
   return window;
 }
 
+// Curvature (1/px) of the grid line through corner (c, r) along the board's x axis
+// (along_x) or y axis, with the sign of CornerWindow's curvature for an edge along `edge`.
+// Perspective keeps lines straight, so this is the lens distortion's bending: smooth along the
+// line, hence a polynomial (cubic from 5 corners, else quadratic) through all of the line's
+// corners, v(u) in the frame of the line's chord, and its second derivative at the corner.
+// Using the whole line keeps the corners' noise out of the curvature.
+double GridLineCurvature(const std::vector<Eigen::Vector2d>& corners, const CheckerboardSpec& board,
+                         int c, int r, bool along_x, const Eigen::Vector2d& edge) {
+  const int length = along_x ? board.cols : board.rows;
+  if (length < 3) return 0.0;
+  const auto point = [&](int k) {
+    return corners[along_x ? board.Index(k, r) : board.Index(c, k)];
+  };
+  Eigen::Vector2d t = point(length - 1) - point(0);
+  if (t.dot(edge) < 0.0) t = -t;
+  t.normalize();
+  const Eigen::Vector2d n(-t.y(), t.x());
+  const Eigen::Vector2d origin = point(0);
+  const double scale = std::max(1.0, (point(length - 1) - origin).norm());
+  const int degree = length >= 5 ? 3 : 2;
+  Eigen::MatrixXd A(length, degree + 1);
+  Eigen::VectorXd v(length);
+  for (int k = 0; k < length; ++k) {
+    const Eigen::Vector2d d = point(k) - origin;
+    const double u = t.dot(d) / scale;  // scaled for conditioning
+    for (int e = 0; e <= degree; ++e) A(k, e) = std::pow(u, e);
+    v[k] = n.dot(d);
+  }
+  const Eigen::VectorXd coefficients = A.colPivHouseholderQr().solve(v);
+  if (!coefficients.allFinite()) return 0.0;
+  const double u = t.dot(point(along_x ? c : r) - origin) / scale;
+  double second = 2.0 * coefficients[2];
+  if (degree == 3) second += 6.0 * coefficients[3] * u;
+  return second / (scale * scale);
+}
+
 double Median(std::vector<double> values) {
   if (values.empty()) return 0.0;
   std::nth_element(values.begin(), values.begin() + values.size() / 2, values.end());
@@ -579,6 +618,7 @@ bool RefineGrid(const cv::Mat& gray, const CheckerboardSpec& board, const Detect
     for (int c = 0; c < board.cols; ++c) windows.push_back(WindowAt(start, board, c, r, options));
   }
   std::vector<double> blurs, all_blurs;
+  std::vector<CornerModelOptions> used(start.size(), options.corner_model);
   for (size_t k = 0; k < start.size(); ++k) {
     fits[k] = FitCornerModel(gray, windows[k], options.corner_model);
     if (!fits[k].ok) continue;
@@ -601,12 +641,39 @@ bool RefineGrid(const cv::Mat& gray, const CheckerboardSpec& board, const Detect
       if (fits[k].ok && fits[k].num_pixels >= options.min_pixels_for_blur) continue;
       CornerModelFit refit = FitCornerModel(gray, windows[k], fixed);
       if (!refit.ok) {
-        refit = FitCornerModel(
-            gray, WindowAt(start, board, static_cast<int>(k) % board.cols,
-                           static_cast<int>(k) / board.cols, tight),
-            fixed);
+        windows[k] = WindowAt(start, board, static_cast<int>(k) % board.cols,
+                              static_cast<int>(k) / board.cols, tight);
+        refit = FitCornerModel(gray, windows[k], fixed);
       }
-      if (refit.ok || !fits[k].ok) fits[k] = refit;
+      if (refit.ok || !fits[k].ok) {
+        fits[k] = refit;
+        used[k] = fixed;
+      }
+    }
+  }
+  // Lens distortion bends the straight edges: measured on the refined grid, the curvature of
+  // each grid line goes into a second fit of the corners where it matters (sagitta at the
+  // window's rim above 0.005 px). A straight-edge model pulls corners towards the image
+  // centre by ~0.03 px per unit of normalised radius; fitting the curvature per corner instead
+  // would cost ~30% of precision.
+  if (!options.corner_model.fit_edge_curvature && options.use_grid_curvature) {
+    std::vector<Eigen::Vector2d> refined = start;
+    for (size_t k = 0; k < start.size(); ++k) {
+      if (fits[k].ok) refined[k] = fits[k].corner;
+    }
+    for (size_t k = 0; k < start.size(); ++k) {
+      if (!fits[k].ok) continue;
+      const int c = static_cast<int>(k) % board.cols, r = static_cast<int>(k) / board.cols;
+      CornerWindow window = windows[k];
+      window.centre = refined[k];
+      window.curvature1 = GridLineCurvature(refined, board, c, r, true, window.edge1);
+      window.curvature2 = GridLineCurvature(refined, board, c, r, false, window.edge2);
+      const double reach = std::max(window.half_width1, window.half_width2);
+      const double sagitta =
+          0.5 * std::max(std::abs(window.curvature1), std::abs(window.curvature2)) * reach * reach;
+      if (!(sagitta > 0.005)) continue;
+      const CornerModelFit refit = FitCornerModel(gray, window, used[k]);
+      if (refit.ok) fits[k] = refit;
     }
   }
   int failed = 0;
@@ -669,6 +736,10 @@ BoardObservation DetectCheckerboard(const cv::Mat& gray_in, const CheckerboardSp
       gray = gray_in;
     } else {
       gray_in.convertTo(gray, CV_32F);
+    }
+    if (!cv::checkRange(gray)) {
+      obs.reason = "unreadable image (non-finite pixel values)";
+      return finish();
     }
     const cv::Mat stretched = StretchTo8Bit(gray);
     const int shorter = std::min(gray.cols, gray.rows);

@@ -67,6 +67,8 @@ struct DetectorOptions {
   /// A board with more corners failing refinement than this fraction is rejected; the others
   /// keep the detector's corner with corner_sigma_px = failed_corner_sigma_px.
   double max_failed_corner_fraction = 0.1;
+  /// Refit corners with the edge curvature measured from the refined grid (lens distortion).
+  bool use_grid_curvature = true;
   /// Fits with at least this many pixels measure the board's blur; smaller windows are refitted
   /// with the blur fixed to their median.
   int min_pixels_for_blur = 30;

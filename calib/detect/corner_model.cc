@@ -17,6 +17,8 @@ constexpr double kInvSqrt2 = 0.70710678118654752440;
 constexpr double kInvSqrt2Pi = 0.39894228040143267794;  // 1 / sqrt(2 pi)
 // Beyond this many sigmas from an edge its blur is below 1e-8: the saddle is a product there.
 constexpr double kFarFromEdge = 6.0;
+// Below this blur sigma (px) the pixel integration uses 4 x 4 instead of 2 x 2 points.
+constexpr double kSharpBlurPx = 0.45;
 // Edge normals closer to parallel than this (|cos| of their angle) give no usable corner.
 constexpr double kMaxAbsRho = 0.97;
 
@@ -87,21 +89,31 @@ struct RhoTerms {
 
 struct Saddle {
   double value, d_a, d_b, d_rho;
+  // Second derivatives (for the PSF acting on a contrast gradient); d_ab equals d_rho.
+  double d_aa, d_bb, d_arho, d_brho;
 };
 
 // S = E[sign(a - Z1) sign(b - Z2)] = erf(a/sqrt2) erf(b/sqrt2) + (2/pi) int_0^asin(rho)
 // exp(-(a^2 + b^2 - 2ab sin t) / (2 cos^2 t)) dt, from Phi2 = Phi(a) Phi(b) + int_0^rho phi2 and
-// dPhi2/drho = phi2. Derivatives in closed form: dPhi2/da = phi(a) Phi((b - rho a)/sqrt(1-rho^2)).
+// dPhi2/drho = phi2. Derivatives in closed form: dS/da = 2 phi(a) erf(z_a / sqrt2) with
+// z_a = (b - rho a) / sqrt(1 - rho^2), d2S/dadb = dS/drho = 4 phi2(a, b; rho),
+// d2S/da2 = -a dS/da - rho d2S/dadb, d2S/dadrho = d2S/dadb (rho b - a) / (1 - rho^2).
 Saddle EvaluateSaddle(double a, double b, const RhoTerms& r) {
   const double ea = std::erf(a * kInvSqrt2);
   const double eb = std::erf(b * kInvSqrt2);
+  Saddle s{};
   if (std::abs(a) > kFarFromEdge || std::abs(b) > kFarFromEdge) {
     // Far from one edge the other edge's profile is all that is left (terms below 1e-8).
-    const double da =
-        std::abs(a) > kFarFromEdge ? 0.0 : 2.0 * kInvSqrt2Pi * std::exp(-0.5 * a * a) * eb;
-    const double db =
-        std::abs(b) > kFarFromEdge ? 0.0 : 2.0 * kInvSqrt2Pi * std::exp(-0.5 * b * b) * ea;
-    return {ea * eb, da, db, 0.0};
+    s.value = ea * eb;
+    if (std::abs(a) <= kFarFromEdge) {
+      s.d_a = 2.0 * kInvSqrt2Pi * std::exp(-0.5 * a * a) * eb;
+      s.d_aa = -a * s.d_a;
+    }
+    if (std::abs(b) <= kFarFromEdge) {
+      s.d_b = 2.0 * kInvSqrt2Pi * std::exp(-0.5 * b * b) * ea;
+      s.d_bb = -b * s.d_b;
+    }
+    return s;
   }
   double integral = 0.0;
   const double a2b2 = a * a + b * b;
@@ -109,18 +121,22 @@ Saddle EvaluateSaddle(double a, double b, const RhoTerms& r) {
   for (int k = 0; k < r.n; ++k) {
     integral += r.weight[k] * std::exp(-(a2b2 - two_ab * r.sin_t[k]) * r.half_inv_cos2[k]);
   }
-  Saddle s;
   s.value = ea * eb + integral;
   s.d_a = 2.0 * kInvSqrt2Pi * std::exp(-0.5 * a * a) *
           std::erf((b - r.rho * a) * r.inv_sqrt2_one_minus);
   s.d_b = 2.0 * kInvSqrt2Pi * std::exp(-0.5 * b * b) *
           std::erf((a - r.rho * b) * r.inv_sqrt2_one_minus);
   s.d_rho = 4.0 * r.density_norm * std::exp(-(a2b2 - two_ab * r.rho) * r.half_inv_one_minus);
+  s.d_aa = -a * s.d_a - r.rho * s.d_rho;
+  s.d_bb = -b * s.d_b - r.rho * s.d_rho;
+  const double inv_one_minus = 2.0 * r.half_inv_one_minus;
+  s.d_arho = s.d_rho * (r.rho * b - a) * inv_one_minus;
+  s.d_brho = s.d_rho * (r.rho * a - b) * inv_one_minus;
   return s;
 }
 
 // Parameters: corner (2), edge normal angles (2), blur sigma, level, level gradient (2),
-// half contrast, contrast gradient (2), curvatures of contrast and level (3 each).
+// half contrast, contrast gradient (2).
 enum Param {
   kCx,
   kCy,
@@ -133,12 +149,8 @@ enum Param {
   kContrast,
   kHx,
   kHy,
-  kCxx,  // curvature of the contrast
-  kCxy,
-  kCyy,
-  kLxx,  // curvature of the level
-  kLxy,
-  kLyy,
+  kKappa1,  // curvature of edge 1 (1/px): lens distortion bends straight edges
+  kKappa2,
   kNumParams
 };
 using Vec = Eigen::Matrix<double, kNumParams, 1>;
@@ -177,6 +189,10 @@ class Problem {
     const double inv_sigma = 1.0 / sigma;
     const RhoTerms rho(n1.dot(n2));
     const double d_rho_d_theta1 = -std::sin(x[kTheta1] - x[kTheta2]);
+    // The contrast gradient per pixel and along the two edge normals.
+    const Eigen::Vector2d h(x[kHx] * inv_scale_, x[kHy] * inv_scale_);
+    const double alpha = h.dot(n1), beta = h.dot(n2);
+    const double d_alpha_d_theta1 = h.dot(n1_perp), d_beta_d_theta2 = h.dot(n2_perp);
     residuals->resize(pixels_.size());
     if (jacobian) jacobian->resize(pixels_.size());
     for (size_t i = 0; i < pixels_.size(); ++i) {
@@ -186,36 +202,62 @@ class Problem {
         const Eigen::Vector2d p = pixels_[i].p + offsets_[k];
         const Eigen::Vector2d q = p - c;
         const Eigen::Vector2d g = (p - origin_) * inv_scale_;  // gradients in window units
-        const double a = n1.dot(q) * inv_sigma;
-        const double b = n2.dot(q) * inv_sigma;
+        // Signed distances to the two edges, each a parabola through the corner: distortion
+        // bends a straight edge by up to ~0.1 px across a window, and a straight-line model
+        // would pull the corner towards the image centre (measured: 0.01 px at the edges).
+        const double u1 = n1_perp.dot(q), v1 = n1.dot(q);
+        const double u2 = n2_perp.dot(q), v2 = n2.dot(q);
+        const double a = (v1 - 0.5 * x[kKappa1] * u1 * u1) * inv_sigma;
+        const double b = (v2 - 0.5 * x[kKappa2] * u2 * u2) * inv_sigma;
         const Saddle s = EvaluateSaddle(a, b, rho);
-        const double gxx = g.x() * g.x(), gxy = g.x() * g.y(), gyy = g.y() * g.y();
-        const double contrast = x[kContrast] + x[kHx] * g.x() + x[kHy] * g.y() + x[kCxx] * gxx +
-                                x[kCxy] * gxy + x[kCyy] * gyy;
-        const double level = x[kLevel] + x[kGx] * g.x() + x[kGy] * g.y() + x[kLxx] * gxx +
-                             x[kLxy] * gxy + x[kLyy] * gyy;
+        const double contrast = x[kContrast] + x[kHx] * g.x() + x[kHy] * g.y();
+        // The PSF acts on the emitted pattern times its contrast. For a contrast varying
+        // linearly, G * ((A + h.q) P) = (A + h.q) (G * P) + sigma^2 h . grad(G * P) exactly: the
+        // second term is an apparent shift of the edges towards the brighter side by sigma^2
+        // |h| / A, which a model without it would take for a corner shift (measured: 0.02 px
+        // outwards on a steeply heated board).
+        const double shift_term = sigma * (alpha * s.d_a + beta * s.d_b);
         const double w = weights_[k];
-        value += w * (level + contrast * s.value);
+        value +=
+            w * (x[kLevel] + x[kGx] * g.x() + x[kGy] * g.y() + contrast * s.value + shift_term);
         if (!jacobian) continue;
         const double wc = w * contrast;
-        const Eigen::Vector2d d_c = -(s.d_a * n1 + s.d_b * n2) * inv_sigma;
-        row[kCx] += wc * d_c.x();
-        row[kCy] += wc * d_c.y();
-        row[kTheta1] += wc * (s.d_a * n1_perp.dot(q) * inv_sigma + s.d_rho * d_rho_d_theta1);
-        row[kTheta2] += wc * (s.d_b * n2_perp.dot(q) * inv_sigma - s.d_rho * d_rho_d_theta1);
-        row[kSigma] += wc * -(s.d_a * a + s.d_b * b) * inv_sigma;
+        // sigma * grad of a and b (with respect to the point; minus with respect to c).
+        const Eigen::Vector2d m1 = n1 - x[kKappa1] * u1 * n1_perp;
+        const Eigen::Vector2d m2 = n2 - x[kKappa2] * u2 * n2_perp;
+        const Eigen::Vector2d d_c = -(s.d_a * m1 + s.d_b * m2) * inv_sigma;
+        const Eigen::Vector2d d_shift_d_c =
+            -(alpha * (s.d_aa * m1 + s.d_rho * m2) + beta * (s.d_rho * m1 + s.d_bb * m2));
+        row[kCx] += wc * d_c.x() + w * d_shift_d_c.x();
+        row[kCy] += wc * d_c.y() + w * d_shift_d_c.y();
+        const double da_dt1 = (u1 + x[kKappa1] * u1 * v1) * inv_sigma;
+        const double db_dt2 = (u2 + x[kKappa2] * u2 * v2) * inv_sigma;
+        const double da_dk1 = -0.5 * u1 * u1 * inv_sigma;
+        const double db_dk2 = -0.5 * u2 * u2 * inv_sigma;
+        row[kKappa1] +=
+            wc * s.d_a * da_dk1 + w * sigma * (alpha * s.d_aa + beta * s.d_rho) * da_dk1;
+        row[kKappa2] +=
+            wc * s.d_b * db_dk2 + w * sigma * (alpha * s.d_rho + beta * s.d_bb) * db_dk2;
+        const double drho_dt1 = d_rho_d_theta1, drho_dt2 = -d_rho_d_theta1;
+        row[kTheta1] +=
+            wc * (s.d_a * da_dt1 + s.d_rho * drho_dt1) +
+            w * sigma *
+                (d_alpha_d_theta1 * s.d_a + alpha * (s.d_aa * da_dt1 + s.d_arho * drho_dt1) +
+                 beta * (s.d_rho * da_dt1 + s.d_brho * drho_dt1));
+        row[kTheta2] +=
+            wc * (s.d_b * db_dt2 + s.d_rho * drho_dt2) +
+            w * sigma *
+                (d_beta_d_theta2 * s.d_b + alpha * (s.d_rho * db_dt2 + s.d_arho * drho_dt2) +
+                 beta * (s.d_bb * db_dt2 + s.d_brho * drho_dt2));
+        row[kSigma] += wc * -(s.d_a * a + s.d_b * b) * inv_sigma +
+                       w * ((alpha * s.d_a + beta * s.d_b) - (alpha * (a * s.d_aa + b * s.d_rho) +
+                                                              beta * (a * s.d_rho + b * s.d_bb)));
         row[kLevel] += w;
         row[kGx] += w * g.x();
         row[kGy] += w * g.y();
         row[kContrast] += w * s.value;
-        row[kHx] += w * s.value * g.x();
-        row[kHy] += w * s.value * g.y();
-        row[kCxx] += w * s.value * gxx;
-        row[kCxy] += w * s.value * gxy;
-        row[kCyy] += w * s.value * gyy;
-        row[kLxx] += w * gxx;
-        row[kLxy] += w * gxy;
-        row[kLyy] += w * gyy;
+        row[kHx] += w * (s.value * g.x() + sigma * (s.d_a * n1.x() + s.d_b * n2.x()) * inv_scale_);
+        row[kHy] += w * (s.value * g.y() + sigma * (s.d_a * n1.y() + s.d_b * n2.y()) * inv_scale_);
       }
       (*residuals)[i] = value - pixels_[i].value;
       if (jacobian) (*jacobian)[i] = row;
@@ -301,14 +343,10 @@ CornerModelFit FitOnce(const Problem& problem, const CornerWindow& window,
   if (!options.fit_contrast_gradient || problem.size() < options.min_pixels_for_contrast_gradient) {
     active[kHx] = active[kHy] = false;
   }
-  // A steep heat spot also curves the contrast and the level inside one window; with a strong
-  // contrast gradient that curvature would move the corner outwards (measured: up to 0.02 px).
-  if (!options.fit_curvature || !active[kHx] ||
-      problem.size() < options.min_pixels_for_curvature) {
-    active[kCxx] = active[kCxy] = active[kCyy] = false;
-    active[kLxx] = active[kLxy] = active[kLyy] = false;
-  }
   if (options.fixed_blur_sigma > 0.0) active[kSigma] = false;
+  if (!options.fit_edge_curvature || problem.size() < options.min_pixels_for_edge_curvature) {
+    active[kKappa1] = active[kKappa2] = false;
+  }
   const int num_active = static_cast<int>(std::count(active.begin(), active.end(), true));
   if (problem.size() < num_active + 4) {
     fit.failure = "window too small (" + std::to_string(problem.size()) + " pixels)";
@@ -326,9 +364,8 @@ CornerModelFit FitOnce(const Problem& problem, const CornerWindow& window,
       H.noalias() += J[i].transpose() * J[i];
       g.noalias() += J[i].transpose() * r[i];
     }
-    constexpr int kNumLinear = 12;
-    const int linear[kNumLinear] = {kLevel, kGx,  kGy,  kContrast, kHx,  kHy,
-                                    kCxx,   kCxy, kCyy, kLxx,      kLxy, kLyy};
+    constexpr int kNumLinear = 6;
+    const int linear[kNumLinear] = {kLevel, kGx, kGy, kContrast, kHx, kHy};
     Eigen::Matrix<double, kNumLinear, kNumLinear> Hl =
         Eigen::Matrix<double, kNumLinear, kNumLinear>::Identity();
     Eigen::Matrix<double, kNumLinear, 1> gl = Eigen::Matrix<double, kNumLinear, 1>::Zero();
@@ -496,11 +533,16 @@ CornerModelFit FitCornerModel(const cv::Mat& image, const CornerWindow& window_i
   x[kTheta2] = std::atan2(n2.y(), n2.x());
   x[kSigma] =
       options.fixed_blur_sigma > 0.0 ? options.fixed_blur_sigma : options.initial_blur_sigma;
+  x[kKappa1] = window.curvature1;
+  x[kKappa2] = window.curvature2;
   const Eigen::Vector2d start = window.centre;
-  for (int round = 0; round < 3; ++round) {
+  for (int round = 0; round < 4; ++round) {
     const double scale = std::max(window.half_width1, window.half_width2);
-    const Problem problem(CollectPixels(image, window, n1, n2), window.centre, scale,
-                          options.pixel_quadrature);
+    // Two points per pixel side integrate an edge blurred by >= 0.45 px to ~1e-4 of the
+    // contrast; sharper edges need four.
+    const int quadrature = options.pixel_quadrature > 0 ? options.pixel_quadrature
+                                                        : (x[kSigma] < kSharpBlurPx ? 4 : 2);
+    const Problem problem(CollectPixels(image, window, n1, n2), window.centre, scale, quadrature);
     // Gradient parameters are per window unit: re-express them for the new window.
     Vec x_round = x;
     fit = FitOnce(problem, window, options, &x_round);
@@ -512,10 +554,12 @@ CornerModelFit FitCornerModel(const cv::Mat& image, const CornerWindow& window_i
       fit.failure = "corner moved too far from the detection";
       return fit;
     }
-    if (moved <= options.recenter_shift_px || !fit.ok) break;
+    const bool needs_finer_quadrature =
+        options.pixel_quadrature <= 0 && quadrature < 4 && x[kSigma] < kSharpBlurPx;
+    if (!fit.ok || (moved <= options.recenter_shift_px && !needs_finer_quadrature)) break;
     // Re-centre the window on the estimate so that it stays balanced around the corner.
     window.centre = x.head<2>();
-    for (int p = kLevel; p < kNumParams; ++p) {
+    for (int p = kLevel; p <= kHy; ++p) {
       if (p != kContrast) x[p] = 0.0;  // re-solved linearly in the next round
     }
   }

@@ -17,16 +17,20 @@
 namespace dualspec::calib {
 
 struct CornerModelOptions {
-  int pixel_quadrature = 3;  ///< Gauss-Legendre points per pixel side (1..5)
+  /// Gauss-Legendre points per pixel side (1..5); 0: 2, or 4 when the blur is below 0.45 px.
+  int pixel_quadrature = 0;
   int max_iterations = 30;
   bool fit_level_gradient = true;     ///< linear gradient of the mean level
   bool fit_contrast_gradient = true;  ///< linear gradient of the checker contrast
   /// Windows with fewer pixels fit without the contrast gradient / the level gradient.
   int min_pixels_for_contrast_gradient = 30;
   int min_pixels_for_level_gradient = 20;
-  /// Quadratic terms of contrast and level (steep heat spots), for windows of this many pixels.
-  bool fit_curvature = true;
-  int min_pixels_for_curvature = 60;
+  /// Fit each edge's curvature (lens distortion bends straight edges) in windows of this many
+  /// pixels. Off by default: it costs ~30% of precision, because a parabola also moves the
+  /// edge's mean position; the detector instead measures the curvature from the corner grid and
+  /// passes it in CornerWindow.
+  bool fit_edge_curvature = false;
+  int min_pixels_for_edge_curvature = 40;
   /// > 0: blur sigma fixed to this (px) instead of fitted.
   double fixed_blur_sigma = 0.0;
   double initial_blur_sigma = 0.8;
@@ -36,7 +40,7 @@ struct CornerModelOptions {
   /// A fit whose corner moved further than this from the start (px) failed.
   double max_shift_px = 2.0;
   /// Refit with the window re-centred when the corner moved more than this (px).
-  double recenter_shift_px = 0.05;
+  double recenter_shift_px = 0.15;
 };
 
 /// The fitting window in the original image: pixels whose centres p satisfy
@@ -49,6 +53,11 @@ struct CornerWindow {
   Eigen::Vector2d edge2;     ///< direction of the second edge (along the board's y axis)
   double half_width1 = 3.0;  ///< along n1 (perpendicular to edge1), px
   double half_width2 = 3.0;  ///< along n2, px
+  /// Known curvatures of the edges (1/px; e.g. measured from the corner grid), used unless
+  /// CornerModelOptions::fit_edge_curvature: edge i is the parabola v = curvature_i u^2 / 2 with
+  /// v = n_i . (p - corner), u = (-n_i.y, n_i.x) . (p - corner), n_i = Normal(edge_i).
+  double curvature1 = 0.0;
+  double curvature2 = 0.0;
 };
 
 struct CornerModelFit {

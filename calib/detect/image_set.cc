@@ -198,7 +198,7 @@ BoardCoverage MeasureCoverage(const BoardObservation& obs) {
   cv::convexHull(points, hull);
   coverage.hull_area_fraction = std::clamp(
       cv::contourArea(hull) / (static_cast<double>(obs.image_width) * obs.image_height), 0.0, 1.0);
-  coverage.coverage = std::sqrt(coverage.span_x * coverage.span_y);
+  coverage.coverage = std::max(coverage.span_x, coverage.span_y);
   return coverage;
 }
 

@@ -76,9 +76,11 @@ struct BoardCoverage {
   double span_x = 0.0;              ///< width of the corners' bounding box / image width
   double span_y = 0.0;              ///< height of the bounding box / image height
   double hull_area_fraction = 0.0;  ///< area of the corners' convex hull / image area
-  /// The coverage used for --min_coverage: sqrt(span_x * span_y), the side of the square with the
-  /// bounding box's share of the image. A board spanning 40% of the width and of the height has
-  /// coverage 0.4; one spanning the full width but 16% of the height has 0.4 as well.
+  /// The coverage used for --min_coverage: max(span_x, span_y), how far the board spans the
+  /// image along its larger extent ("pairs whose board spans at least 40% of both images"). A
+  /// board spanning 40% of the width and 25% of the height has coverage 0.4. (With the usual
+  /// rig, a thermal camera narrower than the visible one, a stricter measure such as the hull
+  /// area could not reach 40% in both images for any board that both cameras see whole.)
   double coverage = 0.0;
 };
 /// Zero for an observation without corners or image size.

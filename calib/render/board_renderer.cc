@@ -263,6 +263,9 @@ double BoardValue(const SceneContext& scene, int label, double x, double y) {
 
 // A convex polygon with few vertices (a pixel's footprint on the board, clipped).
 struct Polygon {
+  Polygon() {
+    for (Eigen::Vector2d& v : p) v.setZero();  // copies never read uninitialised vertices
+  }
   int n = 0;
   std::array<Eigen::Vector2d, 16> p;
 };
@@ -469,7 +472,10 @@ cv::Mat BoardRenderer::RenderIdeal(const RenderCamera& camera, const SE3d& T_C_K
       if (hits[k00] && hits[k10] && hits[k01] && hits[k11]) {
         Polygon quad;
         quad.n = 4;
-        quad.p = {points[k00], points[k10], points[k11], points[k01]};
+        quad.p[0] = points[k00];
+        quad.p[1] = points[k10];
+        quad.p[2] = points[k11];
+        quad.p[3] = points[k01];
         const Eigen::Vector3d centre_bearing =
             (cam.corner_bearings[k00] + cam.corner_bearings[k10] + cam.corner_bearings[k01] +
              cam.corner_bearings[k11])
@@ -715,8 +721,8 @@ std::vector<SimulatedView> SampleViews(const CalibrationSetSimulation& sim) {
   const double s = board.square_size;
   const double width = (board.cols + 1) * s;
   const auto distance_for_fill = [&](double fill) { return width / (2.0 * fill * ref_tan); };
-  double d_min = sim.poses.min_distance > 0 ? sim.poses.min_distance : distance_for_fill(0.85);
-  double d_max = sim.poses.max_distance > 0 ? sim.poses.max_distance : distance_for_fill(0.45);
+  double d_min = sim.poses.min_distance > 0 ? sim.poses.min_distance : distance_for_fill(0.9);
+  double d_max = sim.poses.max_distance > 0 ? sim.poses.max_distance : distance_for_fill(0.55);
   if (d_max < d_min) std::swap(d_min, d_max);
   const SE3d T_C0_Cref = sim.rig.T_Ci_C0[ref].inverse();
   const Eigen::Vector3d centre_K(0.5 * (board.cols - 1) * s, 0.5 * (board.rows - 1) * s, 0.0);

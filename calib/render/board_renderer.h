@@ -136,7 +136,7 @@ class BoardRenderer {
 };
 
 /// Where boards are put. Zero distances are derived from the board and the cameras: at
-/// min_distance the checker area spans ~85% of the narrower camera's width, at max_distance ~45%.
+/// min_distance the checker area spans ~90% of the narrower camera's width, at max_distance ~55%.
 struct PoseDistribution {
   double min_distance = 0.0;    ///< m, board centre from the narrower camera
   double max_distance = 0.0;    ///< m

@@ -1,0 +1,95 @@
+// `dualspec simulate-calib` end to end: the built tool writes a calibration set with truth that
+// the validating readers accept, prints what it holds, is deterministic per seed, and refuses
+// bad flags with a non-zero exit and no output folder.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include "estimation/io/board.h"
+#include "estimation/io/camchain.h"
+#include "estimation/io/csv.h"
+#include "test_support.h"
+
+namespace dualspec {
+namespace {
+
+namespace fs = std::filesystem;
+
+using ::dualspec::testing::RunTool;
+using ::dualspec::testing::ToolRun;
+
+std::string ReadFile(const fs::path& file) {
+  std::ifstream in(file, std::ios::binary);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+TEST(SimulateCalibCommandTest, WritesASetWithTruth) {
+  const fs::path dir = testing::ScratchDir("set");
+  const fs::path out = dir / "SET";
+  const ToolRun run = RunTool(
+      "simulate-calib --sim_pairs=5 --sim_thermal=80x60 --sim_inverted "
+      "--sim_thermal_raw --seed=3 --out='" +
+          out.string() + "'",
+      dir / "run.log");
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  for (int i = 0; i < 5; ++i) {
+    const std::string stem = "view_000" + std::to_string(i);
+    EXPECT_TRUE(fs::is_regular_file(out / "visible" / (stem + ".png"))) << stem;
+    EXPECT_TRUE(fs::is_regular_file(out / "thermal" / (stem + ".png"))) << stem;
+  }
+  const CheckerboardSpec board = io::ReadBoard(out / "board.yaml");
+  EXPECT_EQ(board.NumCorners(), 54);
+  const io::Camchain camchain = io::ReadCamchain(out / "truth" / "camchain.yaml");
+  ASSERT_EQ(camchain.rig.cameras.size(), 2u);
+  EXPECT_EQ(camchain.rig.cameras[1].width, 80);
+  int rows = 0;
+  io::CsvReader corners(out / "truth" / "corners.csv",
+                        {"stem", "camera", "col", "row", "u", "v", "in_image"}, "");
+  while (corners.Next()) ++rows;
+  EXPECT_EQ(rows, 5 * 2 * 54);
+  io::CsvReader poses(out / "truth" / "poses.csv",
+                      {"stem", "p_x", "p_y", "p_z", "q_w", "q_x", "q_y", "q_z"}, "");
+  rows = 0;
+  while (poses.Next()) ++rows;
+  EXPECT_EQ(rows, 5);
+  EXPECT_NE(run.output.find("5 views of a 9x6 board"), std::string::npos) << run.output;
+  EXPECT_NE(run.output.find("thermal (cam1) 80x60: board fully in view in 5 of 5"),
+            std::string::npos)
+      << run.output;
+
+  // Same seed, same images.
+  const fs::path again = dir / "AGAIN";
+  ASSERT_EQ(RunTool("simulate-calib --sim_pairs=5 --sim_thermal=80x60 --sim_inverted "
+                    "--sim_thermal_raw --seed=3 --out='" +
+                        again.string() + "'",
+                    dir / "again.log")
+                .exit_code,
+            0);
+  EXPECT_EQ(ReadFile(out / "thermal" / "view_0002.png"),
+            ReadFile(again / "thermal" / "view_0002.png"));
+  EXPECT_EQ(ReadFile(out / "truth" / "corners.csv"), ReadFile(again / "truth" / "corners.csv"));
+}
+
+TEST(SimulateCalibCommandTest, BadFlagsWriteNothing) {
+  const fs::path dir = testing::ScratchDir("bad");
+  const fs::path out = dir / "SET";
+  const auto run = [&](const std::string& flags) {
+    return RunTool("simulate-calib " + flags + " --out='" + out.string() + "'", dir / "run.log");
+  };
+  EXPECT_EQ(run("--sim_pairs=0").exit_code, 64);
+  EXPECT_EQ(run("--sim_thermal=12x3").exit_code, 64);
+  EXPECT_EQ(run("--sim_thermal_bits=12").exit_code, 64);
+  EXPECT_EQ(run("--sim_max_distance=0.05 --sim_min_distance=0.04").exit_code, 64);
+  const ToolRun missing = run("--sim_board=/nonexistent/board.yaml");
+  EXPECT_EQ(missing.exit_code, 2) << missing.output;
+  EXPECT_EQ(RunTool("simulate-calib --sim_pairs=2", dir / "no_out.log").exit_code, 64);
+  EXPECT_FALSE(fs::exists(out));
+}
+
+}  // namespace
+}  // namespace dualspec
