@@ -21,6 +21,9 @@
 
 DEFINE_string(images, "", "calibration image set: SET/visible, SET/thermal, SET/board.yaml");
 DEFINE_string(model, "radtan5", "intrinsics model of both cameras: radtan5|radtan4|equidistant");
+DEFINE_string(thermal_model, "",
+              "intrinsics model of the thermal camera when it differs from --model (a "
+              "low-resolution thermal camera is often better served by radtan4)");
 DEFINE_double(min_coverage, 0.4,
               "drop images whose board covers less of the frame than this (0..1)");
 DEFINE_string(format, "kalibr",
@@ -66,17 +69,17 @@ std::string ListStems(const std::vector<std::string>& stems) {
   return out.str();
 }
 
-/// Detection failures that are the file's fault, not the board's.
-bool UnreadableImage(const calib::BoardObservation& obs) {
-  return !obs.found && obs.reason.rfind("unreadable image", 0) == 0;
-}
-
 int Run() {
   if (FLAGS_images.empty()) return UsageError("--images SET is required");
   if (FLAGS_out.empty()) return UsageError("--out OUT is required");
   calib::CalibrationOptions options;
-  if (!calib::ParseIntrinsicsModel(FLAGS_model, &options.model))
+  if (!calib::ParseIntrinsicsModel(FLAGS_model, &options.models[0]))
     return UsageError("--model must be radtan5, radtan4 or equidistant, not '" + FLAGS_model + "'");
+  options.models[1] = options.models[0];
+  if (!FLAGS_thermal_model.empty() &&
+      !calib::ParseIntrinsicsModel(FLAGS_thermal_model, &options.models[1]))
+    return UsageError("--thermal_model must be radtan5, radtan4 or equidistant, not '" +
+                      FLAGS_thermal_model + "'");
   if (!calib::ParseRobustLoss(FLAGS_robust_loss, &options.robust_loss))
     return UsageError("--robust_loss must be huber, cauchy or none");
   if (FLAGS_format != "kalibr" && FLAGS_format != "opencv")
@@ -130,7 +133,7 @@ int Run() {
   std::cerr << calib::SummarizeDetections(observations) << "\n";
   std::vector<std::string> unreadable;
   for (const calib::BoardObservation& obs : observations)
-    if (UnreadableImage(obs)) unreadable.push_back(obs.image_path + ": " + obs.reason);
+    if (obs.unreadable) unreadable.push_back(obs.image_path + ": " + obs.reason);
   if (!unreadable.empty()) {
     std::cerr << "dualspec calibrate: error: " << unreadable.size() << " unreadable image"
               << (unreadable.size() == 1 ? "" : "s") << ":\n";
@@ -177,9 +180,9 @@ DUALSPEC_REGISTER_COMMAND(
     "keys), residuals.csv, corners.vnl (mrcal's format), report.html and, with --format opencv,\n"
     "camchain_opencv.yml. A set with one folder calibrates that camera alone. Bad input exits 2\n"
     "and writes nothing (docs/calibration.md).",
-    {"images", "out", "model", "min_coverage", "board", "format", "robust_loss", "robust_loss_px",
-     "outlier_k", "thermal_polarity", "uncertainty_range_m", "report", "report_script", "python",
-     "threads"},
+    {"images", "out", "model", "thermal_model", "min_coverage", "board", "format", "robust_loss",
+     "robust_loss_px", "outlier_k", "thermal_polarity", "uncertainty_range_m", "report",
+     "report_script", "python", "threads"},
     Run);
 
 }  // namespace dualspec::app

@@ -29,7 +29,10 @@ DEFINE_int32(sim_pairs, 40, "number of views (image pairs)");
 DEFINE_double(sim_min_distance, 0.0,
               "closest board distance, m (0: the board spans ~90% of the narrower camera)");
 DEFINE_double(sim_max_distance, 0.0,
-              "farthest board distance, m (0: the board spans ~55% of the narrower camera)");
+              "farthest board distance, m (0: the board spans ~65% of the narrower camera)");
+DEFINE_double(sim_min_coverage, 0.45,
+              "every board fully in view covers at least this fraction of each frame (the "
+              "measure of calibrate --min_coverage); 0: no requirement");
 DEFINE_double(sim_max_tilt_deg, 45.0, "largest angle between board normal and viewing ray, deg");
 DEFINE_double(sim_max_roll_deg, 180.0, "board turned about its normal by up to +- this, deg");
 DEFINE_double(sim_partial_fraction, 0.0, "fraction of views with the board partly out of view");
@@ -111,6 +114,7 @@ int Run() {
   sim.poses.min_distance = FLAGS_sim_min_distance;
   sim.poses.max_distance = FLAGS_sim_max_distance;
   sim.poses.max_tilt_deg = FLAGS_sim_max_tilt_deg;
+  sim.poses.min_coverage = FLAGS_sim_min_coverage;
   sim.poses.max_roll_deg = FLAGS_sim_max_roll_deg;
   sim.poses.partial_fraction = FLAGS_sim_partial_fraction;
   sim.num_pairs = FLAGS_sim_pairs;
@@ -186,6 +190,7 @@ DUALSPEC_REGISTER_COMMAND(
      "sim_pairs",
      "sim_min_distance",
      "sim_max_distance",
+     "sim_min_coverage",
      "sim_max_tilt_deg",
      "sim_max_roll_deg",
      "sim_partial_fraction",

@@ -19,15 +19,22 @@ mkdir -p "$out" && touch "$out/.dualspec-demo"
 step "1. Check the bundled rig description (camchain, board, sensors)"
 "$tool" validate --camchain "$root/data/demo/camchain.yaml" --board "$root/data/demo/board.yaml"
 
-step "2. Simulate a TRON-like rendezvous (nominal scenario, seed 1): IMU 200 Hz, visible and thermal VO 1 Hz"
+step "2. Render a calibration image set (40 pairs: 640x480 visible, 160x120 thermal, 9x6 board) with ground truth"
+"$tool" simulate-calib --out "$out/calib_set" --seed 1 --sim_pairs 40
+
+step "3. Calibrate both cameras and T_C1_C0 from the images (detection, one Ceres problem, sigmas, report)"
+"$tool" calibrate --images "$out/calib_set" --out "$out/calib" --thermal_polarity normal
+"$tool" validate --camchain "$out/calib/camchain.yaml"
+
+step "4. Simulate a TRON-like rendezvous (nominal scenario, seed 1): IMU 200 Hz, visible and thermal VO 1 Hz"
 "$tool" simulate --scenario nominal --seed 1 --out "$out/nominal"
 "$tool" validate --dataset "$out/nominal"
 
-step "3. Real-time mode: error-state EKF (IMU as control input, both VO streams), and the thesis' filter beside it"
+step "5. Real-time mode: error-state EKF (IMU as control input, both VO streams), and the thesis' filter beside it"
 "$tool" estimate --dataset "$out/nominal" --mode ekf --out "$out/nominal_ekf"
 "$tool" estimate --dataset "$out/nominal" --mode ekf --variant thesis --out "$out/nominal_ekf_thesis"
 
-step "4. A blinded spectrum: the washout scenario (visible blind at first, thermal fading later)"
+step "6. A blinded spectrum: the washout scenario (visible blind at first, thermal fading later)"
 "$tool" simulate --scenario washout --seed 1 --out "$out/washout"
 "$tool" estimate --dataset "$out/washout" --mode ekf --out "$out/washout_ekf"
 

@@ -16,6 +16,9 @@ struct BoardObservation {
   int image_width = 0;
   int image_height = 0;
   bool found = false;
+  /// The file could not be read or decoded (missing, empty, corrupt, unsupported or non-finite
+  /// pixels): the input is broken, not the board; `reason` says how.
+  bool unreadable = false;
   /// Why the board was not found or the image was rejected (empty when used), e.g.
   /// "unreadable image", "no board", "board covers 12% of the frame (< 40%)".
   std::string reason;

@@ -724,6 +724,7 @@ BoardObservation DetectCheckerboard(const cv::Mat& gray_in, const CheckerboardSp
     }
     if (gray_in.empty() || gray_in.channels() != 1) {
       obs.reason = "unreadable image (empty or not grey)";
+      obs.unreadable = true;
       return finish();
     }
     if (gray_in.cols < 2 * board.cols || gray_in.rows < 2 * board.rows) {
@@ -739,6 +740,7 @@ BoardObservation DetectCheckerboard(const cv::Mat& gray_in, const CheckerboardSp
     }
     if (!cv::checkRange(gray)) {
       obs.reason = "unreadable image (non-finite pixel values)";
+      obs.unreadable = true;
       return finish();
     }
     const cv::Mat stretched = StretchTo8Bit(gray);
@@ -825,6 +827,7 @@ BoardObservation DetectCheckerboardInFile(const std::filesystem::path& file,
     obs = DetectCheckerboard(image.gray, board, options, details);
   } else {
     obs.reason = image.error;
+    obs.unreadable = true;
   }
   obs.stem = file.stem().string();
   obs.image_path = file.string();

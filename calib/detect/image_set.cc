@@ -179,11 +179,16 @@ std::vector<BoardObservation> DetectImageSet(const ImageSet& set,
 // Coverage and summaries
 
 BoardCoverage MeasureCoverage(const BoardObservation& obs) {
+  return MeasureCoverage(obs.corners, obs.image_width, obs.image_height);
+}
+
+BoardCoverage MeasureCoverage(const std::vector<Eigen::Vector2d>& corners, int image_width,
+                              int image_height) {
   BoardCoverage coverage;
-  if (obs.corners.size() < 3 || obs.image_width <= 0 || obs.image_height <= 0) return coverage;
+  if (corners.size() < 3 || image_width <= 0 || image_height <= 0) return coverage;
   std::vector<cv::Point2f> points;
   double x0 = INFINITY, x1 = -INFINITY, y0 = INFINITY, y1 = -INFINITY;
-  for (const Eigen::Vector2d& c : obs.corners) {
+  for (const Eigen::Vector2d& c : corners) {
     if (!c.allFinite()) continue;
     points.emplace_back(static_cast<float>(c.x()), static_cast<float>(c.y()));
     x0 = std::min(x0, c.x());
@@ -192,12 +197,12 @@ BoardCoverage MeasureCoverage(const BoardObservation& obs) {
     y1 = std::max(y1, c.y());
   }
   if (points.size() < 3) return coverage;
-  coverage.span_x = std::clamp((x1 - x0) / obs.image_width, 0.0, 1.0);
-  coverage.span_y = std::clamp((y1 - y0) / obs.image_height, 0.0, 1.0);
+  coverage.span_x = std::clamp((x1 - x0) / image_width, 0.0, 1.0);
+  coverage.span_y = std::clamp((y1 - y0) / image_height, 0.0, 1.0);
   std::vector<cv::Point2f> hull;
   cv::convexHull(points, hull);
   coverage.hull_area_fraction = std::clamp(
-      cv::contourArea(hull) / (static_cast<double>(obs.image_width) * obs.image_height), 0.0, 1.0);
+      cv::contourArea(hull) / (static_cast<double>(image_width) * image_height), 0.0, 1.0);
   coverage.coverage = std::max(coverage.span_x, coverage.span_y);
   return coverage;
 }
@@ -212,6 +217,31 @@ std::string CoverageRejection(const BoardObservation& obs, double min_coverage) 
   return why.str();
 }
 
+namespace {
+
+// A reason without its per-image details, for counting: parenthesised parts and what follows a
+// colon dropped ("no complete 8x7 board: only a 6x3 part ..." -> "no complete 8x7 board").
+std::string ReasonKind(const std::string& reason) {
+  std::string kind;
+  int depth = 0;
+  for (char ch : reason) {
+    if (ch == '(') ++depth;
+    if (depth == 0 && ch == ':') break;
+    if (depth == 0) kind += ch;
+    if (ch == ')' && depth > 0) --depth;
+  }
+  // Collapse the doubled spaces a removed " (...)" leaves and trim the end.
+  std::string out;
+  for (char ch : kind) {
+    if (ch == ' ' && !out.empty() && out.back() == ' ') continue;
+    out += ch;
+  }
+  while (!out.empty() && out.back() == ' ') out.pop_back();
+  return out;
+}
+
+}  // namespace
+
 std::string SummarizeDetections(const std::vector<BoardObservation>& observations) {
   std::ostringstream out;
   bool first_camera = true;
@@ -223,8 +253,7 @@ std::string SummarizeDetections(const std::vector<BoardObservation>& observation
       ++images;
       found += obs.found;
       if (!obs.found) {
-        // Count reasons by their kind, not by per-image details in parentheses.
-        std::string kind = obs.reason.substr(0, obs.reason.find(" ("));
+        const std::string kind = ReasonKind(obs.reason);
         ++reasons[kind.empty() ? "unknown" : kind];
       }
     }

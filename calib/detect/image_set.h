@@ -85,6 +85,9 @@ struct BoardCoverage {
 };
 /// Zero for an observation without corners or image size.
 BoardCoverage MeasureCoverage(const BoardObservation& observation);
+/// The same from corners in a width x height image (NaN corners ignored).
+BoardCoverage MeasureCoverage(const std::vector<Eigen::Vector2d>& corners, int image_width,
+                              int image_height);
 
 /// "board covers 31% of the frame (< 40%)" when the coverage is below min_coverage, else empty.
 std::string CoverageRejection(const BoardObservation& observation, double min_coverage);

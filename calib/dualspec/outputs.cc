@@ -318,7 +318,7 @@ std::string ReportJson(const CalibrationResult& result) {
   json.Key("rows").Number(result.board.rows);
   json.Key("square_size").Number(result.board.square_size);
   json.End('}');
-  json.Key("model").String(ToString(result.options.model));
+  json.Key("model").String(ToString(result.options.models));
   json.Key("robust_loss").String(ToString(result.options.robust_loss));
   json.Key("robust_loss_px").Number(result.options.robust_loss_px);
   json.Key("outlier_k").Number(result.options.outlier_k);
@@ -495,7 +495,7 @@ void WriteCalibrationOutputs(const CalibrationResult& result, const std::filesys
 
 std::string SummarizeCalibration(const CalibrationResult& result) {
   std::ostringstream out;
-  out << "model " << ToString(result.options.model) << ", board " << result.board.cols << "x"
+  out << "model " << ToString(result.options.models) << ", board " << result.board.cols << "x"
       << result.board.rows << " (" << result.board.square_size * 1000.0 << " mm)\n";
   for (int c = 0; c < 2; ++c) {
     int images = 0, found = 0, used = 0;

@@ -430,7 +430,7 @@ class DualProblem {
       intr[1] = K.at<double>(1, 1);
       intr[2] = K.at<double>(0, 2);
       intr[3] = K.at<double>(1, 2);
-      if (options_.model != IntrinsicsModel::kEquidistant) {
+      if (options_.models[c] != IntrinsicsModel::kEquidistant) {
         for (int k = 0; k < 4; ++k) intr[4 + k] = D.at<double>(k);  // k1 k2 p1 p2
       }
     }
@@ -609,9 +609,9 @@ class DualProblem {
   // ---- Solving -----------------------------------------------------------------------------
 
   CameraIntrinsics CurrentIntrinsics(int c) const {
-    Eigen::VectorXd params =
-        Eigen::Map<const Eigen::VectorXd>(intrinsics_[c].data(), NumModelParams(options_.model));
-    return FromModelParams(options_.model, params, size_[c].first, size_[c].second);
+    Eigen::VectorXd params = Eigen::Map<const Eigen::VectorXd>(intrinsics_[c].data(),
+                                                               NumModelParams(options_.models[c]));
+    return FromModelParams(options_.models[c], params, size_[c].first, size_[c].second);
   }
 
   SE3d BoardInCamera(const View& view) const {
@@ -660,8 +660,8 @@ class DualProblem {
         // A corner the current model cannot project would make Ceres fail at the start.
         if (!view.inlier[k] || !residuals[k].allFinite()) continue;
         const double sigma = view.sigma_px[k] * noise_scale_[view.camera];
-        ceres::CostFunction* cost =
-            NewCornerCost(options_.model, through_extrinsic, corners_K_[k], view.corners[k], sigma);
+        ceres::CostFunction* cost = NewCornerCost(options_.models[view.camera], through_extrinsic,
+                                                  corners_K_[k], view.corners[k], sigma);
         ceres::LossFunction* loss = NewLoss(options_.robust_loss, options_.robust_loss_px / sigma);
         double* intr = intrinsics_[view.camera].data();
         double* pose = stems_[view.stem].pose.data();
@@ -676,9 +676,9 @@ class DualProblem {
     num_parameters_ = 0;
     for (int c = 0; c < kNumCameras; ++c) {
       if (!calibrated_[c] || !problem_->HasParameterBlock(intrinsics_[c].data())) continue;
-      if (options_.model == IntrinsicsModel::kRadtan4)
+      if (options_.models[c] == IntrinsicsModel::kRadtan4)
         problem_->SetManifold(intrinsics_[c].data(), NewRadtan4Manifold());
-      num_parameters_ += NumFreeIntrinsics(options_.model);
+      num_parameters_ += NumFreeIntrinsics(options_.models[c]);
     }
     for (Stem& stem : stems_) {
       if (!problem_->HasParameterBlock(stem.pose.data())) continue;
@@ -890,7 +890,7 @@ class DualProblem {
     const double s2 = result_.residual_variance;
     for (int c = 0; c < kNumCameras; ++c) {
       if (!calibrated_[c]) continue;
-      const int n = NumFreeIntrinsics(options_.model);
+      const int n = NumFreeIntrinsics(options_.models[c]);
       Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> C(n, n);
       covariance.GetCovarianceBlockInTangentSpace(intrinsics_[c].data(), intrinsics_[c].data(),
                                                   C.data());
@@ -901,7 +901,7 @@ class DualProblem {
       Eigen::Matrix<double, 6, 6, Eigen::RowMajor> Cee;
       covariance.GetCovarianceBlockInTangentSpace(extrinsic_.data(), extrinsic_.data(), Cee.data());
       extrinsic_tangent_covariance_ = s2 * Cee;
-      const int n = NumFreeIntrinsics(options_.model);
+      const int n = NumFreeIntrinsics(options_.models[1]);
       Eigen::Matrix<double, Eigen::Dynamic, 6, Eigen::RowMajor> Cie(n, 6);
       covariance.GetCovarianceBlockInTangentSpace(intrinsics_[1].data(), extrinsic_.data(),
                                                   Cie.data());
@@ -1078,6 +1078,11 @@ std::string ToString(IntrinsicsModel model) {
       return "equidistant";
   }
   return "unknown";
+}
+
+std::string ToString(const std::array<IntrinsicsModel, 2>& models) {
+  if (models[0] == models[1]) return ToString(models[0]);
+  return ToString(models[0]) + " (visible), " + ToString(models[1]) + " (thermal)";
 }
 
 bool ParseIntrinsicsModel(const std::string& name, IntrinsicsModel* model) {

@@ -32,6 +32,8 @@ enum class IntrinsicsModel {
 };
 /// "radtan5", "radtan4", "equidistant".
 std::string ToString(IntrinsicsModel model);
+/// "radtan5" when both cameras use one model, else "radtan5 (visible), radtan4 (thermal)".
+std::string ToString(const std::array<IntrinsicsModel, 2>& models);
 /// False for an unknown name.
 bool ParseIntrinsicsModel(const std::string& name, IntrinsicsModel* model);
 
@@ -40,7 +42,9 @@ std::string ToString(RobustLoss loss);
 bool ParseRobustLoss(const std::string& name, RobustLoss* loss);
 
 struct CalibrationOptions {
-  IntrinsicsModel model = IntrinsicsModel::kRadtan5;
+  /// Intrinsics model per camera (visible, thermal): a low-resolution thermal camera is often
+  /// better served by fewer distortion terms (radtan4) than the visible one.
+  std::array<IntrinsicsModel, 2> models = {IntrinsicsModel::kRadtan5, IntrinsicsModel::kRadtan5};
   RobustLoss robust_loss = RobustLoss::kHuber;
   /// Scale of the robust loss in pixels: residuals below it count quadratically.
   double robust_loss_px = 1.0;

@@ -617,7 +617,7 @@ CameraRig DefaultSimulationRig(int thermal_width) {
   visible.width = 640;
   visible.height = 480;
   visible.params.resize(9);
-  visible.params << 525.0, 524.0, 318.6, 241.3, -0.26, 0.085, 4e-4, -3e-4, -0.01;
+  visible.params << 800.0, 799.0, 318.6, 241.3, -0.26, 0.085, 4e-4, -3e-4, -0.01;
   rig.names.push_back("cam0");
   rig.cameras.push_back(visible);
   rig.T_Ci_C0.push_back(SE3d::Identity());
@@ -682,6 +682,7 @@ std::string CalibrationSetSimulation::Validate() const {
   if (poses.min_distance < 0 || poses.max_distance < 0 ||
       (poses.max_distance > 0 && poses.min_distance > poses.max_distance))
     why << "need 0 <= min_distance <= max_distance; ";
+  if (!(poses.min_coverage >= 0 && poses.min_coverage < 1)) why << "min_coverage in [0, 1); ";
   if (!(poses.max_tilt_deg >= 0 && poses.max_tilt_deg < 85)) why << "max_tilt_deg in [0, 85); ";
   if (!(poses.max_roll_deg >= 0 && poses.max_roll_deg <= 180)) why << "max_roll_deg in [0, 180]; ";
   if (!(poses.partial_fraction >= 0 && poses.partial_fraction <= 1))
@@ -722,7 +723,7 @@ std::vector<SimulatedView> SampleViews(const CalibrationSetSimulation& sim) {
   const double width = (board.cols + 1) * s;
   const auto distance_for_fill = [&](double fill) { return width / (2.0 * fill * ref_tan); };
   double d_min = sim.poses.min_distance > 0 ? sim.poses.min_distance : distance_for_fill(0.9);
-  double d_max = sim.poses.max_distance > 0 ? sim.poses.max_distance : distance_for_fill(0.55);
+  double d_max = sim.poses.max_distance > 0 ? sim.poses.max_distance : distance_for_fill(0.65);
   if (d_max < d_min) std::swap(d_min, d_max);
   const SE3d T_C0_Cref = sim.rig.T_Ci_C0[ref].inverse();
   const Eigen::Vector3d centre_K(0.5 * (board.cols - 1) * s, 0.5 * (board.rows - 1) * s, 0.0);
@@ -777,6 +778,11 @@ std::vector<SimulatedView> SampleViews(const CalibrationSetSimulation& sim) {
       if (!partial) {
         placed = std::all_of(result.fully_in_view.begin(), result.fully_in_view.end(),
                              [](bool b) { return b; });
+        for (int i = 0; i < num_cameras && placed; ++i) {
+          const CameraIntrinsics& c = sim.rig.cameras[i];
+          const auto corners = ProjectBoardCorners(cameras[i], sim.rig.T_Ci_C0[i] * T_C0_K, board);
+          placed = MeasureCoverage(corners, c.width, c.height).coverage >= sim.poses.min_coverage;
+        }
       } else {
         // Partly outside the reference image, with at least a third of the corners inside.
         std::vector<bool> valid;

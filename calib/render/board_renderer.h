@@ -136,8 +136,13 @@ class BoardRenderer {
 };
 
 /// Where boards are put. Zero distances are derived from the board and the cameras: at
-/// min_distance the checker area spans ~90% of the narrower camera's width, at max_distance ~55%.
+/// min_distance the checker area spans ~90% of the narrower camera's width, at max_distance ~65%
+/// (close boards: corner precision of a low-resolution camera grows with the size of a square).
 struct PoseDistribution {
+  /// A board fully in view must cover at least this much of every camera's frame (coverage as
+  /// MeasureCoverage defines it, the measure of calibrate's --min_coverage), so that a default
+  /// set is usable whole by a default calibration. 0 disables the check.
+  double min_coverage = 0.45;
   double min_distance = 0.0;    ///< m, board centre from the narrower camera
   double max_distance = 0.0;    ///< m
   double max_tilt_deg = 45.0;   ///< angle between the board normal and the viewing direction
@@ -152,7 +157,8 @@ struct PoseDistribution {
 /// The oversampling used for a sensor when CalibrationSetSimulation::oversample is 0.
 int AutoOversample(const SensorModel& sensor);
 
-/// Rig with the built-in defaults: cam0 640x480 visible, cam1 thermal of the given width
+/// Rig with the built-in defaults: cam0 640x480 visible (fx 800, the thermal camera's field of
+/// view, as dual-spectrum rigs are usually matched), cam1 thermal of the given width
 /// (160 -> 160x120, 80 -> 80x60; 0 -> no thermal camera), T_C1_C0 a 4 cm baseline, ~1 deg turn.
 CameraRig DefaultSimulationRig(int thermal_width = 160);
 /// Sensors that go with DefaultSimulationRig: visible, and thermal with moderate noise.

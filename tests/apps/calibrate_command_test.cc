@@ -204,7 +204,8 @@ TEST(CalibrateCommandTest, WrongCommandLineIsAUsageError) {
   const fs::path scratch = testing::ScratchDir("usage");
   for (const std::string args :
        {"calibrate --out=x", "calibrate --images=x", "calibrate --images=x --out=y --model=fisheye",
-        "calibrate --images=x --out=y --format=matlab"}) {
+        "calibrate --images=x --out=y --format=matlab",
+        "calibrate --images=x --out=y --thermal_model=fisheye"}) {
     const ToolRun run = RunTool(args, scratch / "log.txt");
     EXPECT_EQ(run.exit_code, 64) << args << "\n" << run.output;
   }

@@ -38,7 +38,7 @@ class OutputsTest : public ::testing::Test {
     set_->observations[1].reason = "no board found in either polarity";
     set_->observations[4].corners[7] = Eigen::Vector2d::Constant(std::nan(""));
     CalibrationOptions options;
-    options.model = IntrinsicsModel::kRadtan4;
+    options.models = {IntrinsicsModel::kRadtan4, IntrinsicsModel::kRadtan4};
     result_ = new CalibrationResult(Calibrate(set_->observations, spec.board, options));
   }
   static void TearDownTestSuite() {

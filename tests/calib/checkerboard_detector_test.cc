@@ -529,6 +529,7 @@ TEST(CheckerboardDetector, BadInputGivesAReasonAndNoCrash) {
   for (const std::filesystem::path& file : files) {
     const BoardObservation obs = DetectCheckerboardInFile(file, board, 1);
     EXPECT_FALSE(obs.found) << file;
+    EXPECT_TRUE(obs.unreadable) << file << ": " << obs.reason;
     EXPECT_NE(obs.reason.find("unreadable image"), std::string::npos) << file << ": " << obs.reason;
     EXPECT_EQ(obs.camera, 1);
     EXPECT_EQ(obs.image_path, file.string());

@@ -50,7 +50,7 @@ SyntheticSetSpec Spec(IntrinsicsModel model, uint64_t seed, int num_pairs = 40) 
 
 CalibrationOptions Options(IntrinsicsModel model) {
   CalibrationOptions options;
-  options.model = model;
+  options.models = {model, model};
   return options;
 }
 

@@ -123,9 +123,11 @@ TEST(ImageSet, DetectsEveryImageInParallelWithReasonsAndProgress) {
   for (const BoardObservation& obs : observations) {
     if (obs.stem == "broken") {
       EXPECT_FALSE(obs.found);
+      EXPECT_TRUE(obs.unreadable) << obs.reason;
       EXPECT_NE(obs.reason.find("unreadable image"), std::string::npos) << obs.reason;
     } else if (obs.stem == "blank") {
       EXPECT_FALSE(obs.found);
+      EXPECT_FALSE(obs.unreadable);
       EXPECT_NE(obs.reason.find("no board found"), std::string::npos) << obs.reason;
     } else {
       EXPECT_TRUE(obs.found) << obs.image_path << ": " << obs.reason;

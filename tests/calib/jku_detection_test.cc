@@ -7,6 +7,7 @@
 
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <map>
 #include <opencv2/calib3d.hpp>
@@ -15,6 +16,7 @@
 #include <thread>
 
 #include "calib/detect/checkerboard_detector.h"
+#include "calib/dualspec/problem.h"
 #include "tests/test_support.h"
 
 namespace dualspec::calib {
@@ -133,6 +135,29 @@ TEST(JkuDetection, FindsAtLeast26BoardsAndExplainsTheRest) {
     EXPECT_LT(rms_ours_same, rms_opencv);
     EXPECT_LT(rms_ours_all, 0.45);
   }
+
+  // Our calibration of the thermal camera from these detections (as `dualspec calibrate
+  // --images SET --min_coverage 0` does with the images in SET/thermal). The drone's views are
+  // distant, so the thesis' 40% coverage rule would drop most of them; the outlier rejection
+  // removes corners damaged by the cracks and debris on the board.
+  for (BoardObservation& obs : observations) obs.camera = 1;
+  CalibrationOptions options;
+  options.min_coverage = 0.0;
+  options.num_threads = 2;
+  const CalibrationResult result = Calibrate(observations, board, options);
+  const CameraResult& thermal = result.cameras[1];
+  ASSERT_TRUE(thermal.calibrated);
+  double sum_all = 0.0;
+  for (const CornerResidual& r : result.residuals) sum_all += r.residual_px.squaredNorm();
+  const double rms_all_corners = std::sqrt(sum_all / result.residuals.size());
+  std::printf(
+      "dualspec calibrate (radtan5): %d views used, RMS %.3f px over %d inlier corners (%d "
+      "outliers; %.3f px over all corners), fx %.1f +- %.1f, fy %.1f, cx %.1f, cy %.1f\n",
+      thermal.num_views_used, thermal.rms_px, thermal.num_corners_used, thermal.num_outliers,
+      rms_all_corners, thermal.intrinsics.params[0], thermal.sigma[0], thermal.intrinsics.params[1],
+      thermal.intrinsics.params[2], thermal.intrinsics.params[3]);
+  EXPECT_EQ(thermal.num_views_used, ours_found);
+  EXPECT_LE(thermal.rms_px, 0.45);
 }
 
 }  // namespace
