@@ -2,12 +2,15 @@
 
 #include <glog/logging.h>
 
+#include <Eigen/Cholesky>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <limits>
 #include <sstream>
 
+#include "estimation/filter/chi_square.h"
 #include "estimation/filter/thesis_ekf.h"
 #include "estimation/io/atomic_file.h"
 #include "estimation/io/error.h"
@@ -58,6 +61,19 @@ std::string InitPrior::Validate() const {
   return s;
 }
 
+std::string StaticInitOptions::Validate() const {
+  std::string why = detector.Validate();
+  if (!(std::isfinite(zero_velocity_sigma) && zero_velocity_sigma > 0.0)) {
+    if (!why.empty()) why += "; ";
+    why += "zero_velocity_sigma must be positive";
+  }
+  if (!(std::isfinite(confirm_span_s) && confirm_span_s >= 0.0)) {
+    if (!why.empty()) why += "; ";
+    why += "confirm_span_s must be >= 0";
+  }
+  return why;
+}
+
 std::string EkfRunOptions::Validate() const {
   std::string why = ekf.Validate();
   const std::string prior_why = prior.Validate();
@@ -67,6 +83,8 @@ std::string EkfRunOptions::Validate() const {
     why += s;
   };
   append(prior_why);
+  const std::string static_why = static_init.Validate();
+  if (!static_why.empty()) append("static_init: " + static_why);
   if (reinit_after_rejections < 0) append("reinit_after_rejections must be >= 0");
   if (latency_window_ns < 0) append("latency_window_ns must be >= 0");
   if (!(std::isfinite(covariance_record_interval_s) && covariance_record_interval_s >= 0.0))
@@ -95,6 +113,14 @@ StreamingEkf::StreamingEkf(const io::SensorsConfig& sensors, const EkfRunOptions
     throw EkfInputError(
         "--init groundtruth needs ground truth (state_groundtruth_estimate0/data.csv)");
   filter_ = MakeFilter(sensors, options);
+  ekf_ = dynamic_cast<ErrorStateEkf*>(filter_.get());
+  if (ekf_ != nullptr && options.static_init.mode == StaticInitMode::kAuto) {
+    StationarityOptions detector = options.static_init.detector;
+    detector.accel_bias_sigma = options.prior.accel_bias_sigma;
+    static_start_.emplace(sensors.imu, sensors.gravity_T.norm(), detector);
+  }
+  tilt_gate_threshold_ = ChiSquareQuantile(options.ekf.gate_probability, 2.0);
+  confirm_threshold_ = ChiSquareQuantile(options.ekf.gate_probability, 3.0);
   result_.filter_name = filter_->Name();
   result_.error_dim = filter_->ErrorDim();
   gap_threshold_ns_ =
@@ -141,7 +167,13 @@ void StreamingEkf::PushImu(const ImuSample& sample) {
   newest_imu_ns_ = sample.t_ns;
   have_newest_imu_ = true;
   imu_queue_.push_back(sample);
-  Drain(newest_imu_ns_ - options_.latency_window_ns);
+  int64_t up_to = newest_imu_ns_ - options_.latency_window_ns;
+  if (static_start_ && !static_start_->Ended()) {
+    // During the static start a sample waits until the detector knows whether it is at rest.
+    static_start_->Push(sample);
+    up_to = std::min(up_to, static_start_->DecidedUntilNs());
+  }
+  Drain(up_to);
 }
 
 void StreamingEkf::PushVo(const io::VoMeasurement& row) {
@@ -214,12 +246,14 @@ void StreamingEkf::ProcessImu(const ImuSample& sample) {
     if (filter_->Propagate(sample)) {
       ++counts.imu_propagated;
       record_pending_ = true;
+      ApplyStaticStart(sample);
     } else {
       ++counts.imu_rejected;
     }
   } else if (options_.init == InitMode::kGroundTruth && InitializeFromGroundTruth(sample)) {
     ++counts.imu_propagated;
     record_pending_ = true;
+    ApplyStaticStart(sample);
   } else {
     ++counts.imu_before_init;
   }
@@ -227,17 +261,111 @@ void StreamingEkf::ProcessImu(const ImuSample& sample) {
   have_prev_imu_ = true;
 }
 
-bool StreamingEkf::InitializeFromVo(const io::VoMeasurement& row, const ImuSample& sample_at_t) {
+void StreamingEkf::ConfirmStaticStart(const io::VoMeasurement& row) {
+  if (static_confirmed_ || !static_start_ || static_start_->Ended() ||
+      !static_start_->IsStatic(row.t_ns) || row.camera < 0 || row.camera >= io::kDatasetCameras ||
+      !sensors_.cams[row.camera])
+    return;
+  const VoPoseOfImu pose = ImuPoseFromVo(row, *sensors_.cams[row.camera]);
+  if (!pose.p_T_I.allFinite() || !pose.covariance.allFinite()) return;
+  const Eigen::Matrix3d cov = pose.covariance.block<3, 3>(kPos, kPos);
+  if (have_rest_reference_) {
+    const double span_s = 1e-9 * static_cast<double>(row.t_ns - rest_reference_ns_);
+    if (span_s < options_.static_init.confirm_span_s) return;
+    const Eigen::Vector3d d = pose.p_T_I - rest_reference_p_;
+    const Eigen::LLT<Eigen::Matrix3d> llt(cov + rest_reference_cov_);
+    if (llt.info() == Eigen::Success && d.dot(llt.solve(d)) <= confirm_threshold_) {
+      static_confirmed_ = true;
+      return;
+    }
+    // Moving, or one of the two rows is an outlier: twice in a row is motion.
+    if (++confirm_failures_ >= 2 && ekf_ != nullptr && ekf_->Initialized()) {
+      AbandonStaticStart(prev_imu_.t_ns, "two VO rows " +
+                                             FormatSeconds(row.t_ns - rest_reference_ns_) +
+                                             " s apart disagree with the rest");
+      return;
+    }
+  }
+  have_rest_reference_ = true;
+  rest_reference_ns_ = row.t_ns;
+  rest_reference_p_ = pose.p_T_I;
+  rest_reference_cov_ = cov;
+}
+
+void StreamingEkf::ApplyStaticStart(const ImuSample& sample) {
+  if (!static_start_ || ekf_ == nullptr || !static_start_->IsStatic(sample.t_ns)) return;
+  EkfRunCounts& counts = result_.counts;
+  counts.static_start = true;
+  counts.static_start_end_ns = static_start_->StaticUntilNs();
+  double nis = 0.0;
+  if (ekf_->UpdateZeroVelocity(options_.static_init.zero_velocity_sigma, &nis)) {
+    ++counts.zero_velocity_updates;
+    return;
+  }
+  ++counts.zero_velocity_rejected;
+  char nis_text[32];
+  std::snprintf(nis_text, sizeof(nis_text), "%.1f", nis);
+  AbandonStaticStart(prev_imu_.t_ns, "zero-velocity update at " + FormatSeconds(sample.t_ns) +
+                                         " s rejected by the gate (NIS " + nis_text + ")");
+}
+
+void StreamingEkf::AbandonStaticStart(int64_t last_static_ns, const std::string& why) {
+  // The filter finds the rig moving where the detector saw rest: a motion too smooth for its
+  // window (or uniform). The phase ends, and the velocity and accelerometer bias, which the
+  // zero-velocity updates may have pulled wrong, get their prior uncertainty back.
+  static_start_->EndAt(last_static_ns);
+  result_.counts.static_start_end_ns = static_start_->StaticUntilNs();
+  if (result_.counts.zero_velocity_updates == 0) {
+    Warn(why + ": no static start");
+    return;
+  }
+  const InitPrior& prior = options_.prior;
+  ekf_->InflateCovariance(kVel, prior.velocity_sigma);
+  ekf_->InflateCovariance(kBa, prior.accel_bias_sigma);
+  Warn(why + ": the static start ends at " + FormatSeconds(result_.counts.static_start_end_ns) +
+       " s (velocity and accelerometer bias sigma re-opened)");
+}
+
+VoStatus StreamingEkf::InitializeFromVo(const io::VoMeasurement& row, const ImuSample& sample_at_t,
+                                        double* nis) {
+  *nis = kNaN;
   if (row.camera < 0 || row.camera >= io::kDatasetCameras || !sensors_.cams[row.camera])
-    return false;
+    return VoStatus::kRejectedInvalid;
   const VoPoseOfImu pose = ImuPoseFromVo(row, *sensors_.cams[row.camera]);
   if (!pose.R_T_I.allFinite() || !pose.p_T_I.allFinite() || !pose.covariance.allFinite())
-    return false;
+    return VoStatus::kRejectedInvalid;
+  const InitPrior& prior = options_.prior;
+  if (static_start_ && static_start_->IsStatic(row.t_ns)) {
+    // At rest the accelerometer measures -R_T_I^T g + b_a: a row whose attitude tilts gravity
+    // away from it by more than its sigma and the bias prior allow (a gross outlier) does not
+    // initialise the filter. Held samples after the row give the mean (static_init window / 5).
+    std::vector<ImuSample> rest{sample_at_t};
+    const int64_t span_ns =
+        static_cast<int64_t>(std::llround(0.2 * options_.static_init.detector.window_s * 1e9));
+    for (const ImuSample& s : imu_queue_) {
+      if (s.t_ns <= row.t_ns) continue;
+      if (s.t_ns > row.t_ns + span_ns || !static_start_->IsStatic(s.t_ns)) break;
+      rest.push_back(s);
+    }
+    const double g = sensors_.gravity_T.norm();
+    if (rest.size() >= 3 && g > 0.0) {
+      const Eigen::Vector3d up_meas =
+          (pose.R_T_I * MeanSpecificForce(rest.begin(), rest.end())).normalized();
+      const Eigen::Vector3d up = -sensors_.gravity_T / g;
+      const double angle = std::atan2(up_meas.cross(up).norm(), up_meas.dot(up));
+      const double sigma_noise =
+          sensors_.imu.AccelDiscreteSigma(sensors_.imu.SamplePeriod()) / std::sqrt(rest.size());
+      const double var =
+          pose.covariance.topLeftCorner<3, 3>().diagonal().maxCoeff() +
+          (prior.accel_bias_sigma * prior.accel_bias_sigma + sigma_noise * sigma_noise) / (g * g);
+      *nis = angle * angle / var;  // chi-square, 2 dof (the two tilt axes)
+      if (*nis > tilt_gate_threshold_) return VoStatus::kRejectedGate;
+    }
+  }
   NavState x;
   x.t_ns = row.t_ns;
   x.R_T_I = pose.R_T_I;
   x.p_T_I = pose.p_T_I;
-  const InitPrior& prior = options_.prior;
   Matrix15d P = Matrix15d::Zero();
   P.topLeftCorner<6, 6>() = pose.covariance;
   P.block<3, 3>(kVel, kVel).diagonal().setConstant(prior.velocity_sigma * prior.velocity_sigma);
@@ -247,7 +375,7 @@ bool StreamingEkf::InitializeFromVo(const io::VoMeasurement& row, const ImuSampl
   filter_->Propagate(sample_at_t);  // anchors the IMU integration at the row's time
   ++result_.counts.initialisations;
   consecutive_rejections_ = 0;
-  return true;
+  return VoStatus::kUsedForInit;
 }
 
 bool StreamingEkf::InitializeFromGroundTruth(const ImuSample& sample) {
@@ -276,6 +404,7 @@ bool StreamingEkf::InitializeFromGroundTruth(const ImuSample& sample) {
 
 void StreamingEkf::HandleGroup(const std::vector<io::VoMeasurement>& rows,
                                const ImuSample& sample_at_t) {
+  for (const io::VoMeasurement& row : rows) ConfirmStaticStart(row);
   size_t first = 0;
   if (!filter_->Initialized()) {
     if (options_.init != InitMode::kVo) {
@@ -285,9 +414,10 @@ void StreamingEkf::HandleGroup(const std::vector<io::VoMeasurement>& rows,
     }
     bool initialised = false;
     for (; first < rows.size() && !initialised; ++first) {
-      initialised = InitializeFromVo(rows[first], sample_at_t);
-      Record({rows[first].t_ns, rows[first].camera,
-              initialised ? VoStatus::kUsedForInit : VoStatus::kRejectedInvalid, kNaN});
+      double nis = kNaN;
+      const VoStatus status = InitializeFromVo(rows[first], sample_at_t, &nis);
+      initialised = status == VoStatus::kUsedForInit;
+      Record({rows[first].t_ns, rows[first].camera, status, nis});
     }
     if (!initialised) return;
   }
@@ -301,11 +431,25 @@ void StreamingEkf::HandleGroup(const std::vector<io::VoMeasurement>& rows,
   } else {
     for (const io::VoMeasurement& row : rest) {
       VoUpdateResult r = filter_->Update({row}).front();
+      double tilt_nis = kNaN;
       if (r.status == VoStatus::kRejectedGate) {
         ++consecutive_rejections_;
+        // Two rows in a row that do not fit the rest (one may be an outlier) end it, and the
+        // filter starts again from the second: it has held a wrong position for a while.
+        if (consecutive_rejections_ >= 2 && static_start_ && ekf_ != nullptr &&
+            !static_start_->Ended() && static_start_->IsStatic(row.t_ns)) {
+          AbandonStaticStart(prev_imu_.t_ns, "2 VO rows in a row rejected by the gate at rest");
+          if (InitializeFromVo(row, sample_at_t, &tilt_nis) == VoStatus::kUsedForInit) {
+            Warn("re-initialised from vo" + std::to_string(row.camera) + " at " +
+                 FormatSeconds(row.t_ns) + " s");
+            r.status = VoStatus::kUsedForInit;
+            results.push_back(r);
+            continue;
+          }
+        }
         if (options_.reinit_after_rejections > 0 &&
             consecutive_rejections_ >= options_.reinit_after_rejections &&
-            InitializeFromVo(row, sample_at_t)) {
+            InitializeFromVo(row, sample_at_t, &tilt_nis) == VoStatus::kUsedForInit) {
           Warn(std::to_string(options_.reinit_after_rejections) +
                " consecutive VO rows rejected by the gate: re-initialised from vo" +
                std::to_string(row.camera) + " at " + FormatSeconds(row.t_ns) + " s");
@@ -366,6 +510,7 @@ void StreamingEkf::EmitStateRecord() {
 }
 
 void StreamingEkf::Finish() {
+  if (static_start_) static_start_->End();
   Drain(std::numeric_limits<int64_t>::max());
   HandlePendingAtCurrentTime();
   EmitStateRecord();

@@ -17,6 +17,12 @@
 // a row after `reinit_after_rejections` consecutive gate rejections (a first row that was an
 // outlier, or a diverged filter); or from ground truth at the first IMU sample it covers
 // (--init groundtruth, as the thesis did).
+//
+// Static start (standard variant, StaticInitMode::kAuto): while a StaticStartDetector finds the
+// rig at rest from the first IMU sample on, every propagated sample gets a zero-velocity
+// pseudo-measurement; IMU samples wait until their status is known (about half a detector
+// window), during that phase only. No rest at the start: nothing changes (docs/ekf.md, "Static
+// start").
 #pragma once
 
 #include <Eigen/Core>
@@ -33,6 +39,7 @@
 
 #include "estimation/filter/error_state_ekf.h"
 #include "estimation/filter/filter_types.h"
+#include "estimation/filter/stationarity.h"
 #include "estimation/io/asl_dataset.h"
 #include "estimation/metrics/trajectory_metrics.h"
 
@@ -56,11 +63,31 @@ struct InitPrior {
   std::string Validate() const;
 };
 
+enum class StaticInitMode { kAuto, kOff };
+
+/// Zero-velocity updates while the rig rests at the start (docs/ekf.md, "Static start"). Valid
+/// when the target is static in the inertial frame (a lab mock-up, a docked target): zero
+/// velocity of the IMU then means zero velocity relative to the target.
+struct StaticInitOptions {
+  StaticInitMode mode = StaticInitMode::kOff;  /// opt-in: see the assumption above
+  /// Window, hop and quantile of the detector; its accel_bias_sigma is taken from InitPrior.
+  StationarityOptions detector;
+  /// Noise of the pseudo-measurement v_T_I = 0 (m/s per axis, one per IMU sample): what the
+  /// detector's window cannot tell from rest.
+  double zero_velocity_sigma = 0.01;
+  /// The IMU cannot tell rest from smooth motion: VO rows this far apart (s) inside the IMU's
+  /// rest must agree on the position; two disagreements in a row end the static start.
+  double confirm_span_s = 1.0;
+
+  std::string Validate() const;
+};
+
 struct EkfRunOptions {
   FilterVariant variant = FilterVariant::kStandard;
   InitMode init = InitMode::kVo;
   ErrorStateEkfOptions ekf;  ///< gate, covariance interval, gap_factor (gap_factor used by both)
   InitPrior prior;
+  StaticInitOptions static_init;  ///< standard variant only
   /// Re-initialise from a VO row after this many consecutive gate rejections (0: never).
   int reinit_after_rejections = 5;
   /// StreamingEkf only: how long IMU samples wait for late VO rows, ns.
@@ -100,6 +127,11 @@ struct EkfRunCounts {
   std::array<EkfStreamCounts, io::kDatasetCameras> streams;
   int initialisations = 0;  ///< the first one included
   int warnings = 0;
+  // Static start (zero counts when off or when the run starts moving).
+  int zero_velocity_updates = 0;    ///< fused
+  int zero_velocity_rejected = 0;   ///< by their gate (ends the static phase)
+  bool static_start = false;        ///< a rest was detected at the start
+  int64_t static_start_end_ns = 0;  ///< its last sample
 };
 
 struct EkfRunResult {
@@ -144,10 +176,18 @@ class StreamingEkf {
  private:
   void Drain(int64_t up_to_ns);
   void ProcessImu(const ImuSample& sample);
+  // The zero-velocity update of the static start at the filter's current sample, if it is one.
+  void ApplyStaticStart(const ImuSample& sample);
+  // Ends the static start early (the filter contradicts it) and re-opens the velocity and
+  // accelerometer-bias sigma.
+  void AbandonStaticStart(int64_t last_static_ns, const std::string& why);
   // The pending rows at exactly the filter's time (no propagation needed).
   void HandlePendingAtCurrentTime();
   void HandleGroup(const std::vector<io::VoMeasurement>& rows, const ImuSample& sample_at_t);
-  bool InitializeFromVo(const io::VoMeasurement& row, const ImuSample& sample_at_t);
+  // kUsedForInit, kRejectedInvalid, or kRejectedGate when the static start's tilt check refuses
+  // the row (`nis` gets that check's statistic, NaN when not computed).
+  VoStatus InitializeFromVo(const io::VoMeasurement& row, const ImuSample& sample_at_t,
+                            double* nis);
   bool InitializeFromGroundTruth(const ImuSample& sample);
   void Record(const VoUpdateResult& result);
   void EmitStateRecord();
@@ -158,6 +198,8 @@ class StreamingEkf {
   EkfRunOptions options_;
   const metrics::GroundTruthInterpolator* ground_truth_;
   std::unique_ptr<NavigationFilter> filter_;
+  ErrorStateEkf* ekf_ = nullptr;  // filter_ when it is the standard variant
+  std::optional<StaticStartDetector> static_start_;
   int64_t gap_threshold_ns_ = 0;
   int64_t covariance_interval_ns_ = 0;
 
@@ -171,6 +213,16 @@ class StreamingEkf {
   bool have_cov_record_ = false;
   int64_t last_cov_record_ns_ = 0;
   int consecutive_rejections_ = 0;
+  double tilt_gate_threshold_ = 0.0;  // chi-square(2) quantile of the gate probability
+  // The VO confirmation of the static start: a reference row, then a later one that agrees.
+  void ConfirmStaticStart(const io::VoMeasurement& row);
+  bool static_confirmed_ = false;
+  int confirm_failures_ = 0;
+  bool have_rest_reference_ = false;
+  int64_t rest_reference_ns_ = 0;
+  Eigen::Vector3d rest_reference_p_ = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d rest_reference_cov_ = Eigen::Matrix3d::Zero();
+  double confirm_threshold_ = 0.0;  // chi-square(3) quantile of the gate probability
   EkfRunResult result_;
 };
 

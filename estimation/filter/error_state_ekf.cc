@@ -65,6 +65,9 @@ ErrorStateEkf::ErrorStateEkf(const PreintegrationParams& imu, const Cameras& cam
   CHECK(why.empty()) << "invalid ErrorStateEkfOptions: " << why;
   gate_threshold_ = options_.gating ? ChiSquareQuantile(options_.gate_probability, 6.0)
                                     : std::numeric_limits<double>::infinity();
+  zero_velocity_gate_threshold_ = options_.gating
+                                      ? ChiSquareQuantile(options_.gate_probability, 3.0)
+                                      : std::numeric_limits<double>::infinity();
   gap_threshold_ns_ = SecondsToNs(options_.gap_factor * imu_.noise.SamplePeriod());
   max_interval_ns_ = SecondsToNs(options_.max_covariance_interval_s);
 }
@@ -279,6 +282,13 @@ VoUpdateResult ErrorStateEkf::UpdateOne(const io::VoMeasurement& row) {
   const Eigen::Matrix<double, 15, 6> KR = K * noise.asDiagonal();
   Matrix15d P = AP - AP.leftCols<6>().lazyProduct(KH.transpose()) + KR.lazyProduct(K.transpose());
 
+  Inject(dx, P);
+  result.status = VoStatus::kAccepted;
+  ++counts.accepted;
+  return result;
+}
+
+void ErrorStateEkf::Inject(const Vector15d& dx, Matrix15d P) {
   // Inject the error and re-express P about the new nominal attitude: Exp(dtheta_est + e) =
   // Exp(dtheta_est) Exp(Jr(dtheta_est) e), so the attitude rows and columns take Jr.
   const Eigen::Vector3d dtheta = dx.segment<3>(kTheta);
@@ -294,9 +304,43 @@ VoUpdateResult ErrorStateEkf::UpdateOne(const io::VoMeasurement& row) {
 
   state_i_ = current_;
   RestartPreintegration();
-  result.status = VoStatus::kAccepted;
-  ++counts.accepted;
-  return result;
+}
+
+void ErrorStateEkf::InflateCovariance(int offset, double sigma) {
+  CHECK(offset >= 0 && offset + 3 <= kFullErrorDim && std::isfinite(sigma));
+  if (!initialized_) return;
+  CloseInterval();
+  P_i_.block<3, 3>(offset, offset).diagonal().array() += sigma * sigma;
+}
+
+bool ErrorStateEkf::UpdateZeroVelocity(double sigma, double* nis) {
+  if (nis != nullptr) *nis = kNaN;
+  if (!initialized_ || !(std::isfinite(sigma) && sigma > 0.0)) return false;
+  CloseInterval();
+  // r = 0 - v_est = dv + n: H selects the velocity block, S = P_vv + sigma^2 I.
+  const Eigen::Vector3d r = -current_.v_T_I;
+  const Eigen::Matrix<double, 15, 3> PHt = P_i_.middleCols<3>(kVel);
+  Eigen::Matrix3d S = PHt.middleRows<3>(kVel);
+  S.diagonal().array() += sigma * sigma;
+  const Eigen::LLT<Eigen::Matrix3d> llt(S);
+  if (llt.info() != Eigen::Success) return false;
+  const Eigen::Vector3d S_inv_r = llt.solve(r);
+  const double q = r.dot(S_inv_r);
+  if (nis != nullptr) *nis = q;
+  if (!std::isfinite(q) || q > zero_velocity_gate_threshold_) {
+    ++zero_velocity_rejected_;
+    return false;
+  }
+  const Eigen::Matrix<double, 15, 3> K = llt.solve(PHt.transpose()).transpose();
+  const Vector15d dx = PHt * S_inv_r;
+  // Joseph form with A = I - K H, H = [0 0 I 0 0]: A P = P - K P[v, :], (A P) A^T =
+  // A P - (A P)[:, v] K^T.
+  const Matrix15d AP = P_i_ - K.lazyProduct(P_i_.middleRows<3>(kVel));
+  Matrix15d P = AP - AP.middleCols<3>(kVel).lazyProduct(K.transpose()) +
+                (sigma * sigma) * K.lazyProduct(K.transpose());
+  Inject(dx, P);
+  ++zero_velocity_accepted_;
+  return true;
 }
 
 }  // namespace dualspec::filter

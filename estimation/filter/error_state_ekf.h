@@ -69,6 +69,11 @@ class ErrorStateEkf : public NavigationFilter {
   /// noises are independent).
   VoUpdateResult UpdateOne(const io::VoMeasurement& row);
 
+  /// Zero-velocity pseudo-measurement at the current time: v_T_I = 0 with noise `sigma` (m/s)
+  /// per axis (docs/ekf.md, "Static start"). Gated by the chi-square(3) quantile of
+  /// gate_probability; Joseph form. True when fused; `nis` (if given) gets its NIS.
+  bool UpdateZeroVelocity(double sigma, double* nis = nullptr);
+
   int64_t TimeNs() const override { return current_.t_ns; }
   NavState State() const override { return current_; }
   Eigen::MatrixXd Covariance() const override { return CurrentCovariance(); }
@@ -79,6 +84,13 @@ class ErrorStateEkf : public NavigationFilter {
   /// Gate threshold on the NIS (infinity when gating is off).
   double GateThreshold() const { return gate_threshold_; }
   const StreamUpdateCounts& Counts(int stream) const { return counts_.at(stream); }
+  /// Adds sigma^2 to the diagonal of the 3x3 block at `offset` (kVel, kBa, ...) of the current
+  /// covariance: a prior assumption found wrong (docs/ekf.md, "Static start").
+  void InflateCovariance(int offset, double sigma);
+
+  /// Zero-velocity updates fused / rejected by their gate.
+  int ZeroVelocityAccepted() const { return zero_velocity_accepted_; }
+  int ZeroVelocityRejected() const { return zero_velocity_rejected_; }
   /// IMU intervals bridged as gaps (longer than gap_factor nominal periods).
   int GapCount() const { return gap_count_; }
 
@@ -94,11 +106,15 @@ class ErrorStateEkf : public NavigationFilter {
   // The gap [last_sample_, sample]: one midpoint step carrying the noise of the whole interval.
   void BridgeGap(const ImuSample& sample);
   void RestartPreintegration();
+  // Injects an update's error estimate dx into the nominal state, re-expresses the updated
+  // covariance P about the new attitude, and restarts the interval there.
+  void Inject(const Vector15d& dx, Matrix15d P);
 
   PreintegrationParams imu_;
   Cameras cameras_;
   ErrorStateEkfOptions options_;
   double gate_threshold_;
+  double zero_velocity_gate_threshold_;
   int64_t gap_threshold_ns_;
   int64_t max_interval_ns_;
 
@@ -112,6 +128,8 @@ class ErrorStateEkf : public NavigationFilter {
 
   std::array<StreamUpdateCounts, io::kDatasetCameras> counts_;
   int gap_count_ = 0;
+  int zero_velocity_accepted_ = 0;
+  int zero_velocity_rejected_ = 0;
 };
 
 }  // namespace dualspec::filter

@@ -35,6 +35,9 @@ VariantRun RunFilter(const SimulatedRendezvous& sim, FilterVariant variant,
                      EkfRunOptions options = EkfRunOptions()) {
   VariantRun r;
   options.variant = variant;
+  // The rendezvous starts at rest in front of a static target: the static start applies
+  // (docs/ekf.md, "Static start"; the thesis variant ignores it).
+  options.static_init.mode = StaticInitMode::kAuto;
   r.run = RunEkf(sim.dataset, options);
   const metrics::GroundTruthInterpolator gt(*sim.dataset.ground_truth);
   r.m = EvaluateRun(r.run, gt);
@@ -212,11 +215,12 @@ TEST(RendezvousAcceptance, NominalAccuracyAndNeesOverSeeds) {
   const auto band3 = metrics::MeanChiSquareBand(3, kNeesSeeds);
   std::printf("NEES band (95%%, %d seeds): 15 dof [%.2f, %.2f], 3 dof [%.2f, %.2f]\n", kNeesSeeds,
               band15.first, band15.second, band3.first, band3.second);
-  // Acceptance: rotation <= 0.5 deg. Position <= 0.03 m is not reached (see docs/ekf.md,
-  // "Accuracy on the simulator"): the regression bound is the value achieved plus a margin.
+  // Acceptance: rotation <= 0.5 deg, position <= 0.03 m. The position is not quite reached
+  // (docs/ekf.md, "Accuracy on the simulator": 0.0303 m with the static start, 0.0446 m
+  // without): the regression bound is the value achieved plus a margin.
   EXPECT_LT(f.standard.ate_rotation_deg, 0.5);
-  EXPECT_LT(f.standard.ate_position_m, 0.050);            // achieved 0.045 (seeds 1-20)
-  EXPECT_LT(f.standard.ate_position_after_10s_m, 0.033);  // achieved 0.030
+  EXPECT_LT(f.standard.ate_position_m, 0.032);            // achieved 0.0303 (seeds 1-20)
+  EXPECT_LT(f.standard.ate_position_after_10s_m, 0.031);  // achieved 0.0290
   EXPECT_GT(f.standard.nees_full, band15.first);
   EXPECT_LT(f.standard.nees_full, band15.second);
   EXPECT_GT(f.standard.nees_position, band3.first);
@@ -226,17 +230,22 @@ TEST(RendezvousAcceptance, NominalAccuracyAndNeesOverSeeds) {
 }
 
 TEST(RendezvousAcceptance, Washout) {
-  // Acceptance asks <= 0.05 m; not reached (docs/ekf.md, "Accuracy on the simulator"): the
-  // achieved value plus a margin.
+  // Acceptance: <= 0.05 m (achieved 0.0472 over seeds 1-20 with the static start).
   const BothFigures f = RunSeeds(RendezvousScenario::kWashout, kSeeds);
-  EXPECT_LT(f.standard.ate_position_m, 0.078);  // achieved 0.069 (seeds 1-20)
+  EXPECT_LE(f.standard.ate_position_m, 0.05);
   EXPECT_LT(f.standard.ate_rotation_deg, 0.5);
+  const auto band15 = metrics::MeanChiSquareBand(15, kSeeds);
+  EXPECT_GT(f.standard.nees_full, band15.first);
+  EXPECT_LT(f.standard.nees_full, band15.second);
 }
 
 TEST(RendezvousAcceptance, PowerCycling) {
   const BothFigures f = RunSeeds(RendezvousScenario::kPowerCycling, kSeeds);
-  EXPECT_LT(f.standard.ate_position_m, 0.060);  // achieved 0.054 (seeds 1-20)
+  EXPECT_LT(f.standard.ate_position_m, 0.046);  // achieved 0.0425 (seeds 1-20)
   EXPECT_LT(f.standard.ate_rotation_deg, 0.5);
+  const auto band15 = metrics::MeanChiSquareBand(15, kSeeds);
+  EXPECT_GT(f.standard.nees_full, band15.first);
+  EXPECT_LT(f.standard.nees_full, band15.second);
 }
 
 // The oracle: from the true state at the first IMU sample of the final blind span (after the
@@ -285,10 +294,16 @@ TEST(RendezvousAcceptance, DarkAgainstDeadReckoningOracle) {
       "dark: final position error RMS over %d seeds: filter %.2f m, oracle %.2f m, "
       "ratio %.2f (target <= 2)\n",
       kSeeds, std::sqrt(filter_ms), std::sqrt(oracle_ms), ratio);
-  // Acceptance asks <= 2; achieved 2.08 over seeds 1-20 (1.82 over seeds 1-10): the filter
-  // enters the blind span with the gyro bias and tilt that ~25 sparse thermal rows give, the
-  // oracle with the true ones (docs/ekf.md, "Accuracy on the simulator").
-  EXPECT_LT(ratio, 2.3);
+  // Acceptance asks <= 2; achieved 2.05 over seeds 1-20: the filter enters the blind span with
+  // the gyro bias that ~25 sparse thermal rows give (1.5e-4 rad/s RMS, matching its sigma), the
+  // oracle with the true one; with the true gyro bias the filter's own state would end at 1.21
+  // (docs/ekf.md, "Accuracy on the simulator"). The bound is the value achieved plus a margin.
+  EXPECT_LT(ratio, 2.15);
+  // Consistent here too (it was not before the static start: two seeds initialised from an
+  // outlier row and dead-reckoned through rejected rows).
+  const auto band15 = metrics::MeanChiSquareBand(15, kSeeds);
+  EXPECT_GT(standard.nees_full, band15.first);
+  EXPECT_LT(standard.nees_full, band15.second);
 }
 
 }  // namespace
