@@ -44,3 +44,10 @@ add_test(NAME install_find_package
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install/check_find_package.sh ${PROJECT_BINARY_DIR}
           ${PROJECT_SOURCE_DIR})
 set_tests_properties(install_find_package PROPERTIES LABELS install TIMEOUT 600)
+
+# The hand-eye real-data test detects the AprilTag of ViSP's eye-to-hand set with OpenCV's aruco
+# module (Debian's libopencv-contrib) when it is there.
+if(TARGET dualspec_handeye_real_data_test AND TARGET opencv_aruco)
+  target_link_libraries(dualspec_handeye_real_data_test PRIVATE opencv_aruco)
+  target_compile_definitions(dualspec_handeye_real_data_test PRIVATE DUALSPEC_HAVE_ARUCO=1)
+endif()

@@ -148,18 +148,6 @@ SE3d PoseFromCv(const cv::Mat& rvec, const cv::Mat& tvec) {
   return SE3d(Eigen::Matrix3d(ProjectToSO3(R)), t);
 }
 
-ceres::LossFunction* NewLoss(RobustLoss loss, double scale) {
-  switch (loss) {
-    case RobustLoss::kHuber:
-      return new ceres::HuberLoss(scale);
-    case RobustLoss::kCauchy:
-      return new ceres::CauchyLoss(scale);
-    case RobustLoss::kNone:
-      break;
-  }
-  return nullptr;
-}
-
 ceres::CostFunction* NewCornerCost(IntrinsicsModel model, bool through_extrinsic,
                                    const Eigen::Vector3d& p_K, const Eigen::Vector2d& observed,
                                    double sigma_px) {
@@ -662,7 +650,8 @@ class DualProblem {
         const double sigma = view.sigma_px[k] * noise_scale_[view.camera];
         ceres::CostFunction* cost = NewCornerCost(options_.models[view.camera], through_extrinsic,
                                                   corners_K_[k], view.corners[k], sigma);
-        ceres::LossFunction* loss = NewLoss(options_.robust_loss, options_.robust_loss_px / sigma);
+        ceres::LossFunction* loss =
+            NewRobustLoss(options_.robust_loss, options_.robust_loss_px / sigma);
         double* intr = intrinsics_[view.camera].data();
         double* pose = stems_[view.stem].pose.data();
         if (through_extrinsic) {

@@ -13,6 +13,7 @@
 #pragma once
 
 #include <ceres/autodiff_cost_function.h>
+#include <ceres/loss_function.h>
 #include <ceres/manifold.h>
 #include <ceres/product_manifold.h>
 
@@ -20,6 +21,7 @@
 #include <Eigen/Geometry>
 #include <memory>
 
+#include "calib/dualspec/problem.h"
 #include "estimation/models/camera/camera.h"
 #include "estimation/models/geometry/se3.h"
 
@@ -44,6 +46,34 @@ inline void PoseToBlock(const SE3d& pose, double* block) {
   Eigen::Map<Eigen::Vector3d> p(block + 4);
   q = pose.rotation();
   p = pose.translation();
+}
+
+/// The whitened reprojection residual of a board corner p_K in a camera at T_C_K:
+/// r = (Project(T_C_K * p_K) - observed) * inv_sigma. False where the model has no projection.
+/// Shared by every corner residual (dual-spectrum calibration, hand-eye).
+template <template <typename> class CameraModel, typename T>
+bool WhitenedCornerResidual(const T* intrinsics, const SE3<T>& T_C_K, const Eigen::Vector3d& p_K,
+                            const Eigen::Vector2d& observed_px, double inv_sigma, T* residual) {
+  Vec2<T> pixel;
+  if (!ProjectWithParams<CameraModel>(intrinsics, Vec3<T>(T_C_K * p_K.cast<T>()), &pixel))
+    return false;
+  residual[0] = (pixel.x() - T(observed_px.x())) * T(inv_sigma);
+  residual[1] = (pixel.y() - T(observed_px.y())) * T(inv_sigma);
+  return true;
+}
+
+/// The robust loss of a corner residual whitened by its sigma; `scale` in whitened units. nullptr
+/// (plain least squares) for RobustLoss::kNone.
+inline ceres::LossFunction* NewRobustLoss(RobustLoss loss, double scale) {
+  switch (loss) {
+    case RobustLoss::kHuber:
+      return new ceres::HuberLoss(scale);
+    case RobustLoss::kCauchy:
+      return new ceres::CauchyLoss(scale);
+    case RobustLoss::kNone:
+      break;
+  }
+  return nullptr;
 }
 
 /// Reprojection of one board corner, whitened by its 1-sigma:
@@ -92,12 +122,8 @@ class BoardCornerReprojection {
  private:
   template <typename T>
   bool Evaluate(const T* intrinsics, const SE3<T>& T_C_K, T* residual) const {
-    Vec2<T> pixel;
-    if (!ProjectWithParams<CameraModel>(intrinsics, Vec3<T>(T_C_K * p_K_.cast<T>()), &pixel))
-      return false;
-    residual[0] = (pixel.x() - T(observed_px_.x())) * T(inv_sigma_);
-    residual[1] = (pixel.y() - T(observed_px_.y())) * T(inv_sigma_);
-    return true;
+    return WhitenedCornerResidual<CameraModel>(intrinsics, T_C_K, p_K_, observed_px_, inv_sigma_,
+                                               residual);
   }
 
   Eigen::Vector3d p_K_;

@@ -1,0 +1,161 @@
+// dualspec handeye: detects the board in SET/visible (and SET/thermal), pairs each image with its
+// robot pose in SET/robot_poses.csv, and solves the hand-eye calibration (closed form, then one
+// Ceres problem with the robot poses as noisy inputs). Writes OUT/handeye.yaml and
+// OUT/handeye_poses.csv. See docs/handeye.md.
+#include <gflags/gflags.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <iostream>
+#include <optional>
+#include <thread>
+
+#include "apps/command.h"
+#include "apps/common_flags.h"
+#include "calib/detect/image_set.h"
+#include "calib/handeye/problem.h"
+#include "estimation/io/board.h"
+#include "estimation/io/camchain.h"
+#include "estimation/io/handeye.h"
+#include "estimation/io/robot_poses.h"
+
+DEFINE_string(set, "",
+              "hand-eye set: SET/visible/<stem>.png, SET/thermal/<stem>.png, SET/board.yaml, "
+              "SET/robot_poses.csv (docs/formats.md)");
+DEFINE_string(setup, "eye_in_hand",
+              "eye_in_hand (cameras on the flange) or eye_to_hand (board on the flange)");
+DEFINE_double(handeye_robot_sigma_deg, 0.02, "1-sigma of the robot's pose rotation, deg");
+DEFINE_double(handeye_robot_sigma_mm, 0.1, "1-sigma of the robot's pose translation, mm");
+DEFINE_bool(handeye_thermal, true, "use the thermal images (through T_C1_C0 of the camchain)");
+DEFINE_bool(handeye_refine_extrinsic, false, "refine T_C1_C0 as well (else held)");
+DEFINE_double(handeye_min_pair_rotation_deg, 5.0,
+              "motion pairs that rotate the flange less than this are dropped");
+// Shared with other commands, which define them (one definition per binary).
+DECLARE_string(camchain);
+DECLARE_string(board);
+DECLARE_string(robust_loss);
+DECLARE_double(robust_loss_px);
+DECLARE_int32(threads);
+
+namespace dualspec::app {
+namespace {
+
+int UsageError(const std::string& message) {
+  std::cerr << "dualspec handeye: " << message << ". See `dualspec handeye --help`.\n";
+  return kExitUsage;
+}
+
+int Run() {
+  if (FLAGS_set.empty()) return UsageError("--set SET is required");
+  if (FLAGS_camchain.empty()) return UsageError("--camchain FILE is required");
+  if (FLAGS_out.empty()) return UsageError("--out OUT is required");
+  calib::HandEyeOptions options;
+  calib::HandEyeInput input;
+  if (!calib::ParseHandEyeSetup(FLAGS_setup, &input.setup))
+    return UsageError("--setup must be eye_in_hand or eye_to_hand, not '" + FLAGS_setup + "'");
+  if (!calib::ParseRobustLoss(FLAGS_robust_loss, &options.robust_loss))
+    return UsageError("--robust_loss must be huber, cauchy or none");
+  if (!(FLAGS_robust_loss_px > 0)) return UsageError("--robust_loss_px must be positive");
+  if (!(FLAGS_handeye_robot_sigma_deg > 0) || !(FLAGS_handeye_robot_sigma_mm > 0))
+    return UsageError("--handeye_robot_sigma_deg and --handeye_robot_sigma_mm must be positive");
+  if (!(FLAGS_handeye_min_pair_rotation_deg >= 0))
+    return UsageError("--handeye_min_pair_rotation_deg must be >= 0");
+  options.robot_rotation_sigma_deg = FLAGS_handeye_robot_sigma_deg;
+  options.robot_translation_sigma_mm = FLAGS_handeye_robot_sigma_mm;
+  options.use_thermal = FLAGS_handeye_thermal;
+  options.refine_extrinsic = FLAGS_handeye_refine_extrinsic;
+  options.robust_loss_px = FLAGS_robust_loss_px;
+  options.pairs.min_pair_rotation_deg = FLAGS_handeye_min_pair_rotation_deg;
+  const int threads = FLAGS_threads > 0
+                          ? FLAGS_threads
+                          : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  options.num_threads = threads;
+
+  // Every input is read and checked before anything is detected or written.
+  input.rig = io::ReadCamchain(FLAGS_camchain).rig;
+  std::optional<CheckerboardSpec> board;
+  if (!FLAGS_board.empty()) board = io::ReadBoard(FLAGS_board);
+  const calib::ImageSet set = calib::ListImageSet(FLAGS_set, board);
+  input.robot_poses = io::ReadRobotPoses(set.root / "robot_poses.csv");
+  std::cerr << "dualspec handeye (" << calib::ToString(input.setup) << "): " << set.NumImages(0)
+            << " visible and " << set.NumImages(1) << " thermal images, "
+            << input.robot_poses.size() << " robot poses; board " << set.board.cols << "x"
+            << set.board.rows << "\n";
+
+  calib::ImageSetDetectionOptions detection;
+  detection.num_threads = threads;
+  detection.progress = [](const calib::DetectionProgress&) {};
+  const std::vector<calib::BoardObservation> observations = calib::DetectImageSet(set, detection);
+  std::cerr << calib::SummarizeDetections(observations) << "\n";
+  for (const calib::BoardObservation& obs : observations) {
+    if (!obs.found && obs.reason.rfind("unreadable image", 0) == 0) {
+      std::cerr << "dualspec handeye: error: " << obs.image_path << ": " << obs.reason
+                << "\nFix or remove it; nothing was written.\n";
+      return kExitBadInput;
+    }
+  }
+  if (set.board.IsSymmetricUnder180()) {
+    std::cerr << "warning: the " << set.board.cols << "x" << set.board.rows
+              << " board looks the same turned by 180 degrees, so its corner order may flip "
+                 "between views; use a board with an odd number of inner corners along exactly "
+                 "one side\n";
+  }
+  input.views = calib::ViewsFromDetections(observations, set.board);
+
+  calib::HandEyeResult result;
+  try {
+    result = calib::SolveHandEye(input, options);
+  } catch (const calib::HandEyeInputError& e) {
+    std::cerr << "dualspec handeye: error: " << e.what() << "\nNothing was written.\n";
+    return kExitBadInput;
+  }
+
+  io::HandEyeCalibration out;
+  out.eye_in_hand = input.setup == calib::HandEyeSetup::kEyeInHand;
+  const auto copy = [](const calib::TransformEstimate& from, io::HandEyeTransform* to) {
+    to->T = from.T;
+    to->sigma_rotation_deg = from.rotation_sigma_deg;
+    to->sigma_translation_mm = from.translation_sigma_mm;
+  };
+  copy(result.camera0, &out.camera0);
+  out.has_camera1 = result.has_camera1;
+  if (result.has_camera1) copy(result.camera1, &out.camera1);
+  copy(result.board, &out.board);
+  out.residual_rms_px = Eigen::Vector2d(result.rms_px[0], result.rms_px[1]);
+  out.num_poses = result.num_poses_used;
+  out.robot_sigma_rotation_deg = options.robot_rotation_sigma_deg;
+  out.robot_sigma_translation_mm = options.robot_translation_sigma_mm;
+  std::vector<io::HandEyePoseRow> rows;
+  for (const calib::HandEyePoseReport& p : result.poses) {
+    rows.push_back({p.stem, p.used, p.num_views, p.rms_px, p.robot_correction_deg,
+                    p.robot_correction_mm, p.reason});
+  }
+  const std::filesystem::path dir = FLAGS_out;
+  io::WriteHandEyePoseReport(dir / "handeye_poses.csv", rows);
+  io::WriteHandEye(dir / "handeye.yaml", out);
+
+  std::cout << calib::SummarizeHandEye(result);
+  std::cout << "wrote " << (dir / "handeye.yaml").string() << ", handeye_poses.csv ("
+            << result.solve_seconds << " s solve)\n";
+  return kExitOk;
+}
+
+}  // namespace
+
+DUALSPEC_REGISTER_COMMAND(
+    handeye, "handeye", "hand-eye calibration of the rig on a robot (eye-in-hand or eye-to-hand)",
+    "dualspec handeye --set SET --camchain FILE --out OUT [--setup eye_in_hand|eye_to_hand]\n"
+    "    [--handeye_robot_sigma_deg 0.02] [--handeye_robot_sigma_mm 0.1] [--handeye_thermal]\n"
+    "    [--handeye_refine_extrinsic] [--robust_loss huber] [--board board.yaml]\n\n"
+    "Detects the board in SET/visible (and SET/thermal), pairs each image with its robot pose\n"
+    "(SET/robot_poses.csv: T_B_E per stem), initialises with closed-form AX=XB (Park-Martin)\n"
+    "and AX=ZB (Shah), then refines T_E_C0 and T_B_K (eye-to-hand: T_B_C0 and T_E_K) over the\n"
+    "reprojection of every corner with the robot poses as noisy inputs. Writes OUT/handeye.yaml\n"
+    "(T_E_C0, T_E_C1 chained through the camchain's T_C1_C0, T_B_K, 1-sigmas, residual RMS) and\n"
+    "OUT/handeye_poses.csv (per pose: residual RMS, robot correction). docs/handeye.md.",
+    {"set", "camchain", "out", "setup", "board", "handeye_robot_sigma_deg",
+     "handeye_robot_sigma_mm", "handeye_thermal", "handeye_refine_extrinsic",
+     "handeye_min_pair_rotation_deg", "robust_loss", "robust_loss_px", "threads"},
+    [] { return Run(); });
+
+}  // namespace dualspec::app

@@ -1,0 +1,720 @@
+#include "calib/handeye/problem.h"
+
+#include <ceres/ceres.h>
+#include <ceres/covariance.h>
+#include <glog/logging.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <memory>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core.hpp>
+#include <opencv2/core/eigen.hpp>
+#include <optional>
+#include <set>
+#include <sstream>
+
+#include "calib/dualspec/residuals.h"
+#include "calib/handeye/residuals.h"
+#include "estimation/models/camera/camera.h"
+#include "estimation/models/geometry/so3.h"
+
+namespace dualspec::calib {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+constexpr double kDeg = kPi / 180.0;
+constexpr int kNumCameras = 2;
+const char* const kCameraNames[kNumCameras] = {"camera 0 (visible)", "camera 1 (thermal)"};
+
+using Block = std::array<double, kPoseBlockSize>;
+using Mat6 = Eigen::Matrix<double, 6, 6>;
+
+Block ToBlock(const SE3d& pose) {
+  Block b;
+  PoseToBlock(pose, b.data());
+  return b;
+}
+
+/// Board pose in the camera by PnP on the camera's normalised coordinates (the shared model's
+/// Unproject undistorts, so any camchain model works). False when it fails.
+bool SolvePnP(const Camera& camera, const HandEyeView& view, SE3d* T_C_K) {
+  std::vector<cv::Point3d> object;
+  std::vector<cv::Point2d> normalized;
+  bool planar = true;
+  for (size_t k = 0; k < view.pixels.size(); ++k) {
+    Eigen::Vector3d bearing;
+    if (!camera.Unproject(view.pixels[k], &bearing) || !(bearing.z() > 1e-6)) continue;
+    object.emplace_back(view.points_K[k].x(), view.points_K[k].y(), view.points_K[k].z());
+    normalized.emplace_back(bearing.x() / bearing.z(), bearing.y() / bearing.z());
+    planar = planar && std::abs(view.points_K[k].z()) < 1e-12;
+  }
+  if (object.size() < 4) return false;
+  const cv::Mat K = cv::Mat::eye(3, 3, CV_64F);
+  cv::Mat rvec, tvec;
+  try {
+    if (!cv::solvePnP(object, normalized, K, cv::noArray(), rvec, tvec, false,
+                      planar ? cv::SOLVEPNP_IPPE : cv::SOLVEPNP_ITERATIVE))
+      return false;
+    cv::solvePnPRefineLM(object, normalized, K, cv::noArray(), rvec, tvec);
+  } catch (const cv::Exception&) {
+    return false;
+  }
+  cv::Mat R_cv;
+  cv::Rodrigues(rvec, R_cv);
+  Eigen::Matrix3d R;
+  Eigen::Vector3d t;
+  cv::cv2eigen(R_cv, R);
+  cv::cv2eigen(tvec, t);
+  if (!R.allFinite() || !t.allFinite() || !(t.z() > 0)) return false;
+  *T_C_K = SE3d(Eigen::Matrix3d(ProjectToSO3(R)), t);
+  return true;
+}
+
+/// [phi; p] difference of b from a: R_b = R_a Exp(phi), p_b = p_a + p.
+Eigen::Matrix<double, 6, 1> Difference(const SE3d& a, const SE3d& b) {
+  Eigen::Matrix<double, 6, 1> d;
+  d.head<3>() = LogQuaternion(Eigen::Quaterniond(a.rotation().conjugate() * b.rotation()));
+  d.tail<3>() = b.translation() - a.translation();
+  return d;
+}
+
+SE3d Perturb(const SE3d& a, const Eigen::Matrix<double, 6, 1>& d) {
+  return SE3d(a.rotation() * ExpQuaternion(Eigen::Vector3d(d.head<3>())),
+              Eigen::Vector3d(a.translation() + d.tail<3>()));
+}
+
+std::string Fixed(double value, int decimals) {
+  std::ostringstream s;
+  s.setf(std::ios::fixed);
+  s.precision(decimals);
+  s << value;
+  return s.str();
+}
+
+struct ViewState {
+  int input = 0;  ///< index into input.views
+  int camera = 0;
+  int stem = 0;
+  std::vector<Eigen::Vector3d> points_K;
+  std::vector<Eigen::Vector2d> pixels;
+  std::vector<double> sigma_px;
+  SE3d T_C_K;  ///< PnP
+};
+
+struct StemState {
+  std::string name;
+  SE3d T_B_E_reported;
+  std::vector<int> views;
+  SE3d T_C0_K;  ///< initial, from PnP
+  Block P{};    ///< estimated T_B_E
+};
+
+class HandEyeProblem {
+ public:
+  HandEyeProblem(const HandEyeInput& input, const HandEyeOptions& options)
+      : input_(input), options_(options), eye_in_hand_(input.setup == HandEyeSetup::kEyeInHand) {
+    result_.setup = input.setup;
+  }
+
+  void Prepare() {
+    ValidateOptions();
+    SetUpCameras();
+    SelectViews();
+    InitializeBoardPoses();
+  }
+
+  HandEyeResult Run() {
+    const auto start = std::chrono::steady_clock::now();
+    Prepare();
+    Initialize();
+    SolveWithNoiseEstimation();
+    ComputeCovariance();
+    FillResult();
+    result_.solve_seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    return std::move(result_);
+  }
+
+  std::map<std::string, SE3d> BoardPoses() const {
+    std::map<std::string, SE3d> poses;
+    for (const StemState& stem : stems_) poses[stem.name] = stem.T_C0_K;
+    return poses;
+  }
+
+ private:
+  void ValidateOptions() const {
+    if (!(options_.robot_rotation_sigma_deg > 0) || !(options_.robot_translation_sigma_mm > 0))
+      throw HandEyeInputError("the robot pose sigmas must be positive (deg, mm)");
+    if (!(options_.default_corner_sigma_px > 0))
+      throw HandEyeInputError("the default corner sigma must be positive (px)");
+    if (options_.robust_loss != RobustLoss::kNone && !(options_.robust_loss_px > 0))
+      throw HandEyeInputError("the robust loss scale must be positive (px)");
+  }
+
+  void SetUpCameras() {
+    const std::string problem = ValidateCameraRig(input_.rig);
+    if (!problem.empty()) throw HandEyeInputError("camera rig: " + problem);
+    if (input_.rig.cameras.size() > 2)
+      throw HandEyeInputError("the camchain has " + std::to_string(input_.rig.cameras.size()) +
+                              " cameras; hand-eye uses cam0 (visible) and cam1 (thermal)");
+    for (size_t c = 0; c < input_.rig.cameras.size(); ++c) {
+      std::string error;
+      std::optional<Camera> camera = Camera::Create(input_.rig.cameras[c], &error);
+      if (!camera) throw HandEyeInputError(std::string(kCameraNames[c]) + ": " + error);
+      cameras_[c] = std::move(camera);
+      const CameraIntrinsics& intrinsics = input_.rig.cameras[c];
+      const int n = intrinsics.model == CameraModelType::kPinholeRadtan
+                        ? PinholeRadtan<double>::kNumParams
+                        : PinholeEquidistant<double>::kNumParams;
+      intrinsics_[c].assign(n, 0.0);
+      for (Eigen::Index k = 0; k < intrinsics.params.size(); ++k)
+        intrinsics_[c][k] = intrinsics.params[k];
+    }
+    if (cameras_[1]) E_ = ToBlock(input_.rig.T_Ci_C0[1]);
+    result_.has_camera1 = cameras_[1].has_value();
+    result_.T_C1_C0 = cameras_[1] ? input_.rig.T_Ci_C0[1] : SE3d();
+  }
+
+  void SelectViews() {
+    std::map<std::string, int> pose_of_stem;
+    for (size_t i = 0; i < input_.robot_poses.size(); ++i) {
+      const io::RobotPose& pose = input_.robot_poses[i];
+      if (!pose_of_stem.emplace(pose.stem, static_cast<int>(i)).second)
+        throw HandEyeInputError("robot pose stem '" + pose.stem + "' appears twice");
+    }
+    std::map<std::string, int> stem_index;
+    std::set<std::pair<std::string, int>> seen;
+    int unmatched = 0;
+    std::string example_unmatched;
+    for (size_t v = 0; v < input_.views.size(); ++v) {
+      const HandEyeView& in = input_.views[v];
+      HandEyeViewReport report;
+      report.stem = in.stem;
+      report.camera = in.camera;
+      report.image_path = in.image_path;
+      report.num_points = static_cast<int>(in.pixels.size());
+      const auto reject = [&](const std::string& why) {
+        report.reason = why;
+        if (options_.verbose) LOG(INFO) << in.stem << " (camera " << in.camera << "): " << why;
+      };
+      if (in.camera < 0 || in.camera >= kNumCameras) {
+        throw HandEyeInputError("view '" + in.stem + "' has camera index " +
+                                std::to_string(in.camera) + " (0 visible, 1 thermal)");
+      }
+      if (!seen.insert({in.stem, in.camera}).second) {
+        throw HandEyeInputError("two images of " + std::string(kCameraNames[in.camera]) +
+                                " have the stem '" + in.stem + "'");
+      }
+      if (in.points_K.size() != in.pixels.size() ||
+          (!in.sigma_px.empty() && in.sigma_px.size() != in.pixels.size())) {
+        throw HandEyeInputError("view '" + in.stem +
+                                "': points, pixels and sigmas differ in count");
+      }
+      const auto pose = pose_of_stem.find(in.stem);
+      if (!in.reason.empty()) {
+        reject(in.reason);
+      } else if (!cameras_[in.camera]) {
+        reject("the camchain has no cam" + std::to_string(in.camera));
+      } else if (in.camera == 1 && !options_.use_thermal) {
+        reject("thermal views not used (--handeye_thermal=false)");
+      } else if (pose == pose_of_stem.end()) {
+        ++unmatched;
+        if (example_unmatched.empty()) example_unmatched = in.stem;
+        reject("no robot pose with this stem in robot_poses.csv");
+      } else if (static_cast<int>(in.pixels.size()) < options_.min_points_per_view) {
+        reject("only " + std::to_string(in.pixels.size()) + " board points");
+      } else {
+        ViewState view;
+        view.input = static_cast<int>(v);
+        view.camera = in.camera;
+        view.points_K = in.points_K;
+        view.pixels = in.pixels;
+        for (size_t k = 0; k < in.pixels.size(); ++k) {
+          double sigma = options_.default_corner_sigma_px;
+          if (!in.sigma_px.empty() && std::isfinite(in.sigma_px[k]) && in.sigma_px[k] > 0)
+            sigma = in.sigma_px[k];
+          view.sigma_px.push_back(sigma);
+        }
+        if (!SolvePnP(*cameras_[in.camera], in, &view.T_C_K)) {
+          reject("the board pose cannot be found from these points (PnP failed)");
+        } else {
+          auto [it, inserted] = stem_index.emplace(in.stem, static_cast<int>(stems_.size()));
+          if (inserted) {
+            StemState stem;
+            stem.name = in.stem;
+            stem.T_B_E_reported = input_.robot_poses[pose->second].T_B_E;
+            stems_.push_back(stem);
+          }
+          view.stem = it->second;
+          report.used = true;
+          stems_[view.stem].views.push_back(static_cast<int>(views_.size()));
+          view_report_index_.push_back(static_cast<int>(result_.views.size()));
+          views_.push_back(std::move(view));
+        }
+      }
+      result_.views.push_back(report);
+    }
+    if (unmatched > 0 && stems_.empty()) {
+      std::string example_pose =
+          input_.robot_poses.empty() ? std::string("(none)") : input_.robot_poses.front().stem;
+      throw HandEyeInputError("no image stem matches a robot pose (images e.g. '" +
+                              example_unmatched + "', robot_poses.csv e.g. '" + example_pose +
+                              "'): name each image after the stem of its robot pose row");
+    }
+    if (unmatched > 0) {
+      result_.warnings.push_back(std::to_string(unmatched) +
+                                 " image(s) have no robot pose (e.g. '" + example_unmatched +
+                                 "') and were not used");
+    }
+    // Robot poses in file order, with or without views.
+    std::map<std::string, int> stem_of_name;
+    for (size_t s = 0; s < stems_.size(); ++s) stem_of_name[stems_[s].name] = static_cast<int>(s);
+    std::vector<StemState> ordered;
+    std::vector<int> remap(stems_.size(), -1);
+    for (const io::RobotPose& pose : input_.robot_poses) {
+      HandEyePoseReport report;
+      report.stem = pose.stem;
+      const auto it = stem_of_name.find(pose.stem);
+      if (it == stem_of_name.end()) {
+        report.reason = "no usable board view";
+      } else {
+        report.used = true;
+        report.num_views = static_cast<int>(stems_[it->second].views.size());
+        remap[it->second] = static_cast<int>(ordered.size());
+        ordered.push_back(stems_[it->second]);
+      }
+      result_.poses.push_back(report);
+    }
+    stems_ = std::move(ordered);
+    for (ViewState& view : views_) view.stem = remap[view.stem];
+    if (stems_.size() < 3) {
+      std::ostringstream why;
+      why << stems_.size() << " robot pose" << (stems_.size() == 1 ? "" : "s")
+          << " with a usable board view (" << input_.robot_poses.size() << " poses, "
+          << input_.views.size() << " images); at least 3 are needed (better 10-20)";
+      for (const HandEyeViewReport& r : result_.views)
+        if (!r.used)
+          LOG(WARNING) << (r.image_path.empty() ? r.stem : r.image_path) << ": " << r.reason;
+      why << ": add poses that turn the " << (eye_in_hand_ ? "flange" : "board") << " by 15-45 "
+          << "degrees about at least two different axes, with the board in view";
+      throw HandEyeInputError(why.str());
+    }
+  }
+
+  /// Initial board pose in camera 0 and robot pose block per stem.
+  void InitializeBoardPoses() {
+    for (StemState& stem : stems_) {
+      // Camera 0's own view when there is one, else camera 1's through T_C1_C0.
+      std::optional<SE3d> T_C0_K;
+      for (int v : stem.views) {
+        const ViewState& view = views_[v];
+        if (view.camera == 0) T_C0_K = view.T_C_K;
+      }
+      if (!T_C0_K) T_C0_K = input_.rig.T_Ci_C0[1].inverse() * views_[stem.views.front()].T_C_K;
+      stem.T_C0_K = *T_C0_K;
+      stem.P = ToBlock(stem.T_B_E_reported);
+    }
+  }
+
+  void Initialize() {
+    std::vector<SE3d> T_W_H, T_C_K;
+    for (const StemState& stem : stems_) {
+      T_W_H.push_back(eye_in_hand_ ? stem.T_B_E_reported : stem.T_B_E_reported.inverse());
+      T_C_K.push_back(stem.T_C0_K);
+    }
+    const std::string hand = eye_in_hand_ ? "flange (E)" : "flange (E, holding the board)";
+    // Eye-to-hand: the "hand" is B seen from E; its relative rotations are the flange's.
+    const std::vector<std::pair<int, int>> pairs =
+        SelectMotionPairs(T_W_H, options_.pairs, hand, &result_.pairs);
+    result_.X_park = SolveAxXbParkMartin(T_W_H, T_C_K, pairs);
+    const AxZbSolution shah = SolveAxZbShah(T_W_H, T_C_K);
+    result_.X_shah = shah.X;
+    result_.Z_shah = shah.Z;
+    X_ = ToBlock(result_.X_park);
+    Z_ = ToBlock(BoardInWorld(T_W_H, T_C_K, result_.X_park));
+    if (options_.verbose) LOG(INFO) << result_.pairs.Summary();
+  }
+
+  SE3d BoardInCamera(const StemState& stem, int camera) const {
+    const SE3d T_C0_K = HandEyeBoardInCamera0(eye_in_hand_, X_.data(), stem.P.data(), Z_.data());
+    return camera == 0 ? T_C0_K : PoseFromBlock(E_.data()) * T_C0_K;
+  }
+
+  /// Pixel residuals of a view at the current estimate; NaN where not projectable.
+  std::vector<Eigen::Vector2d> ViewResiduals(const ViewState& view) const {
+    const SE3d T_C_K = BoardInCamera(stems_[view.stem], view.camera);
+    std::vector<Eigen::Vector2d> r(view.pixels.size(), Eigen::Vector2d::Constant(std::nan("")));
+    for (size_t k = 0; k < view.pixels.size(); ++k) {
+      Eigen::Vector2d pixel;
+      if (cameras_[view.camera]->Project(T_C_K * view.points_K[k], &pixel))
+        r[k] = pixel - view.pixels[k];
+    }
+    return r;
+  }
+
+  void BuildProblem() {
+    problem_ = std::make_unique<ceres::Problem>();
+    num_residuals_ = 0;
+    thermal_in_problem_ = false;
+    const double sigma_rotation = options_.robot_rotation_sigma_deg * kDeg;
+    const double sigma_translation = options_.robot_translation_sigma_mm * 1e-3;
+    for (StemState& stem : stems_) {
+      problem_->AddResidualBlock(
+          RobotPosePrior::Create(stem.T_B_E_reported, sigma_rotation, sigma_translation), nullptr,
+          stem.P.data());
+      num_residuals_ += 6;
+    }
+    for (const ViewState& view : views_) {
+      const std::vector<Eigen::Vector2d> current = ViewResiduals(view);
+      const bool through = view.camera == 1;
+      const bool radtan = cameras_[view.camera]->model_type() == CameraModelType::kPinholeRadtan;
+      double* intrinsics = intrinsics_[view.camera].data();
+      StemState& stem = stems_[view.stem];
+      for (size_t k = 0; k < view.pixels.size(); ++k) {
+        if (!current[k].allFinite()) continue;  // not projectable at the start
+        const double sigma = view.sigma_px[k] * noise_scale_[view.camera];
+        ceres::CostFunction* cost;
+        if (radtan) {
+          using R = HandEyeCornerReprojection<PinholeRadtan>;
+          cost = through ? R::CreateThroughExtrinsic(eye_in_hand_, view.points_K[k], view.pixels[k],
+                                                     sigma)
+                         : R::Create(eye_in_hand_, view.points_K[k], view.pixels[k], sigma);
+        } else {
+          using R = HandEyeCornerReprojection<PinholeEquidistant>;
+          cost = through ? R::CreateThroughExtrinsic(eye_in_hand_, view.points_K[k], view.pixels[k],
+                                                     sigma)
+                         : R::Create(eye_in_hand_, view.points_K[k], view.pixels[k], sigma);
+        }
+        ceres::LossFunction* loss =
+            NewRobustLoss(options_.robust_loss, options_.robust_loss_px / sigma);
+        if (through) {
+          problem_->AddResidualBlock(cost, loss, intrinsics, X_.data(), stem.P.data(), Z_.data(),
+                                     E_.data());
+          thermal_in_problem_ = true;
+        } else {
+          problem_->AddResidualBlock(cost, loss, intrinsics, X_.data(), stem.P.data(), Z_.data());
+        }
+        num_residuals_ += 2;
+      }
+    }
+    for (int c = 0; c < kNumCameras; ++c)
+      if (cameras_[c] && problem_->HasParameterBlock(intrinsics_[c].data()))
+        problem_->SetParameterBlockConstant(intrinsics_[c].data());
+    problem_->SetManifold(X_.data(), NewPoseManifold());
+    problem_->SetManifold(Z_.data(), NewPoseManifold());
+    num_parameters_ = 12;
+    for (StemState& stem : stems_) {
+      problem_->SetManifold(stem.P.data(), NewPoseManifold());
+      num_parameters_ += 6;
+    }
+    if (thermal_in_problem_) {
+      problem_->SetManifold(E_.data(), NewPoseManifold());
+      if (options_.refine_extrinsic) {
+        num_parameters_ += 6;
+      } else {
+        problem_->SetParameterBlockConstant(E_.data());
+      }
+    }
+  }
+
+  void SolveOnce() {
+    BuildProblem();
+    ceres::Solver::Options solver_options;
+    solver_options.linear_solver_type = ceres::DENSE_SCHUR;  // robot poses are eliminated
+    solver_options.max_num_iterations = options_.max_iterations;
+    solver_options.function_tolerance = 1e-12;
+    solver_options.gradient_tolerance = 1e-12;
+    solver_options.parameter_tolerance = 1e-12;
+    solver_options.num_threads = options_.num_threads;
+    ceres::Solver::Summary summary;
+    ceres::Solve(solver_options, problem_.get(), &summary);
+    if (summary.termination_type == ceres::FAILURE)
+      throw HandEyeInputError("the hand-eye solve failed: " + summary.message);
+    if (options_.verbose) LOG(INFO) << summary.BriefReport();
+    final_cost_ = summary.final_cost;
+  }
+
+  void SolveWithNoiseEstimation() {
+    for (int round = 0; round < std::max(1, options_.max_noise_rounds); ++round) {
+      SolveOnce();
+      if (!options_.estimate_noise) break;
+      std::array<double, kNumCameras> sum = {0.0, 0.0};
+      std::array<int, kNumCameras> count = {0, 0};
+      for (const ViewState& view : views_) {
+        if (view.camera == 1 && !thermal_in_problem_) continue;
+        const auto r = ViewResiduals(view);
+        for (size_t k = 0; k < r.size(); ++k) {
+          if (!r[k].allFinite()) continue;
+          sum[view.camera] += (r[k] / (view.sigma_px[k] * noise_scale_[view.camera])).squaredNorm();
+          count[view.camera] += 2;
+        }
+      }
+      const double redundancy =
+          std::max(1e-6, static_cast<double>(num_residuals_ - num_parameters_) / num_residuals_);
+      bool changed = false;
+      for (int c = 0; c < kNumCameras; ++c) {
+        if (count[c] == 0) continue;
+        const double factor = std::sqrt(sum[c] / (count[c] * redundancy));
+        if (!(factor > 0) || !std::isfinite(factor)) continue;
+        if (std::abs(factor - 1.0) > 0.02) changed = true;
+        noise_scale_[c] *= factor;
+      }
+      if (!changed) break;
+    }
+  }
+
+  void ComputeCovariance() {
+    ceres::Covariance::Options covariance_options;
+    covariance_options.num_threads = options_.num_threads;
+    ceres::Covariance covariance(covariance_options);
+    const bool refined = thermal_in_problem_ && options_.refine_extrinsic;
+    std::vector<std::pair<const double*, const double*>> blocks = {
+        {X_.data(), X_.data()}, {Z_.data(), Z_.data()}, {X_.data(), Z_.data()}};
+    if (refined) {
+      blocks.emplace_back(E_.data(), E_.data());
+      blocks.emplace_back(X_.data(), E_.data());
+    }
+    if (!covariance.Compute(blocks, problem_.get())) {
+      throw HandEyeInputError(
+          "the hand-eye covariance is singular: the poses do not determine every parameter. Add "
+          "poses that turn the flange by 15-45 degrees about two or three different axes");
+    }
+    const auto get = [&](const double* a, const double* b) {
+      Eigen::Matrix<double, 6, 6, Eigen::RowMajor> C;
+      covariance.GetCovarianceBlockInTangentSpace(a, b, C.data());
+      return Mat6(C);
+    };
+    const SE3d X = PoseFromBlock(X_.data());
+    const SE3d Z = PoseFromBlock(Z_.data());
+    const SE3d E = PoseFromBlock(E_.data());
+    const Mat6 Gx = PoseTangentToRightPhi(X);
+    const Mat6 Gz = PoseTangentToRightPhi(Z);
+    const Mat6 Ge = PoseTangentToRightPhi(E);
+    C_xx_ = Gx * get(X_.data(), X_.data()) * Gx.transpose();
+    C_zz_ = Gz * get(Z_.data(), Z_.data()) * Gz.transpose();
+    if (refined) {
+      C_ee_ = Ge * get(E_.data(), E_.data()) * Ge.transpose();
+      C_xe_ = Gx * get(X_.data(), E_.data()) * Ge.transpose();
+    }
+    result_.extrinsic_refined = refined;
+  }
+
+  /// Covariance of T_H_C1 = X * E^-1 by a numerical Jacobian of the composition.
+  Mat6 ChainedCovariance(const SE3d& X, const SE3d& E) const {
+    const SE3d out = X * E.inverse();
+    Eigen::Matrix<double, 6, 12> J;
+    constexpr double h = 1e-6;
+    for (int k = 0; k < 12; ++k) {
+      Eigen::Matrix<double, 6, 1> d = Eigen::Matrix<double, 6, 1>::Zero();
+      d[k % 6] = h;
+      const SE3d plus = k < 6 ? Perturb(X, d) * E.inverse() : X * Perturb(E, d).inverse();
+      const SE3d minus = k < 6 ? Perturb(X, -d) * E.inverse() : X * Perturb(E, -d).inverse();
+      J.col(k) = (Difference(out, plus) - Difference(out, minus)) / (2 * h);
+    }
+    Eigen::Matrix<double, 12, 12> C = Eigen::Matrix<double, 12, 12>::Zero();
+    C.topLeftCorner<6, 6>() = C_xx_;
+    C.bottomRightCorner<6, 6>() = C_ee_;
+    C.topRightCorner<6, 6>() = C_xe_;
+    C.bottomLeftCorner<6, 6>() = C_xe_.transpose();
+    return J * C * J.transpose();
+  }
+
+  void FillResult() {
+    const SE3d X = PoseFromBlock(X_.data());
+    const SE3d E = PoseFromBlock(E_.data());
+    result_.camera0.T = X;
+    result_.camera0.SetCovariance(C_xx_);
+    result_.board.T = PoseFromBlock(Z_.data());
+    result_.board.SetCovariance(C_zz_);
+    result_.thermal_used = thermal_in_problem_;
+    if (result_.has_camera1) {
+      result_.T_C1_C0 = E;
+      result_.camera1.T = X * E.inverse();
+      result_.camera1.SetCovariance(ChainedCovariance(X, E));
+    }
+    result_.num_residuals = num_residuals_;
+    result_.num_parameters = num_parameters_;
+    result_.final_cost = final_cost_;
+    std::array<double, kNumCameras> sum = {0.0, 0.0};
+    std::vector<double> stem_sum(stems_.size(), 0.0);
+    std::vector<int> stem_count(stems_.size(), 0);
+    for (size_t v = 0; v < views_.size(); ++v) {
+      const ViewState& view = views_[v];
+      HandEyeViewReport& report = result_.views[view_report_index_[v]];
+      const auto r = ViewResiduals(view);
+      double s = 0.0, worst = 0.0;
+      int n = 0;
+      for (const Eigen::Vector2d& e : r) {
+        if (!e.allFinite()) continue;
+        s += e.squaredNorm();
+        worst = std::max(worst, e.norm());
+        ++n;
+      }
+      report.rms_px = n > 0 ? std::sqrt(s / n) : 0.0;
+      report.max_px = worst;
+      if (view.camera == 1 && !thermal_in_problem_) continue;
+      sum[view.camera] += s;
+      result_.num_points[view.camera] += n;
+      stem_sum[view.stem] += s;
+      stem_count[view.stem] += n;
+    }
+    const double redundancy =
+        std::max(1e-6, static_cast<double>(num_residuals_ - num_parameters_) / num_residuals_);
+    for (int c = 0; c < kNumCameras; ++c) {
+      if (result_.num_points[c] == 0) continue;
+      result_.rms_px[c] = std::sqrt(sum[c] / result_.num_points[c]);
+      result_.noise_sigma_px[c] = std::sqrt(sum[c] / (2.0 * result_.num_points[c] * redundancy));
+    }
+    std::map<std::string, int> stem_of_name;
+    double sum_rotation = 0.0, sum_translation = 0.0;
+    for (size_t s = 0; s < stems_.size(); ++s) {
+      const StemState& stem = stems_[s];
+      const SE3d estimated = PoseFromBlock(stem.P.data());
+      result_.robot_poses[stem.name] = estimated;
+      stem_of_name[stem.name] = static_cast<int>(s);
+      const auto [angle, distance] = PoseDistance(stem.T_B_E_reported, estimated);
+      sum_rotation += std::pow(angle / kDeg, 2);
+      sum_translation += std::pow(distance * 1e3, 2);
+    }
+    result_.num_poses_used = static_cast<int>(stems_.size());
+    result_.robot_rotation_rms_deg = std::sqrt(sum_rotation / stems_.size());
+    result_.robot_translation_rms_mm = std::sqrt(sum_translation / stems_.size());
+    for (HandEyePoseReport& report : result_.poses) {
+      const auto it = stem_of_name.find(report.stem);
+      if (it == stem_of_name.end()) continue;
+      const int s = it->second;
+      const auto [angle, distance] =
+          PoseDistance(stems_[s].T_B_E_reported, PoseFromBlock(stems_[s].P.data()));
+      report.robot_correction_deg = angle / kDeg;
+      report.robot_correction_mm = distance * 1e3;
+      report.rms_px = stem_count[s] > 0 ? std::sqrt(stem_sum[s] / stem_count[s]) : 0.0;
+    }
+    // Poses whose robot correction is far beyond the prior: the robot report (or the stem) is
+    // suspect.
+    for (const HandEyePoseReport& report : result_.poses) {
+      if (!report.used) continue;
+      if (report.robot_correction_deg > 5 * std::sqrt(3.0) * options_.robot_rotation_sigma_deg ||
+          report.robot_correction_mm > 5 * std::sqrt(3.0) * options_.robot_translation_sigma_mm) {
+        result_.warnings.push_back(
+            "pose '" + report.stem + "': the solution moves the robot's pose by " +
+            Fixed(report.robot_correction_deg, 3) + " deg / " +
+            Fixed(report.robot_correction_mm, 2) +
+            " mm, far beyond its sigmas: check this pose (or raise --handeye_robot_sigma_*)");
+      }
+    }
+    for (const std::string& w : result_.warnings) LOG(WARNING) << w;
+  }
+
+  const HandEyeInput& input_;
+  const HandEyeOptions options_;
+  const bool eye_in_hand_;
+  HandEyeResult result_;
+  std::array<std::optional<Camera>, kNumCameras> cameras_;
+  std::array<std::vector<double>, kNumCameras> intrinsics_;
+  std::vector<ViewState> views_;
+  std::vector<int> view_report_index_;
+  std::vector<StemState> stems_;
+  Block X_{}, Z_{}, E_ = ToBlock(SE3d());
+  std::array<double, kNumCameras> noise_scale_ = {1.0, 1.0};
+  std::unique_ptr<ceres::Problem> problem_;
+  bool thermal_in_problem_ = false;
+  int num_residuals_ = 0;
+  int num_parameters_ = 0;
+  double final_cost_ = 0.0;
+  Mat6 C_xx_ = Mat6::Zero(), C_zz_ = Mat6::Zero(), C_ee_ = Mat6::Zero(), C_xe_ = Mat6::Zero();
+};
+
+}  // namespace
+
+void TransformEstimate::SetCovariance(const Eigen::Matrix<double, 6, 6>& c) {
+  covariance = c;
+  const Eigen::Matrix<double, 6, 1> sigma = c.diagonal().cwiseMax(0.0).cwiseSqrt();
+  rotation_sigma_deg = sigma.head<3>() / kDeg;
+  translation_sigma_mm = sigma.tail<3>() * 1e3;
+}
+
+std::string ToString(HandEyeSetup setup) {
+  return setup == HandEyeSetup::kEyeInHand ? "eye_in_hand" : "eye_to_hand";
+}
+
+bool ParseHandEyeSetup(const std::string& name, HandEyeSetup* setup) {
+  if (name == "eye_in_hand") {
+    *setup = HandEyeSetup::kEyeInHand;
+  } else if (name == "eye_to_hand") {
+    *setup = HandEyeSetup::kEyeToHand;
+  } else {
+    return false;
+  }
+  return true;
+}
+
+std::vector<HandEyeView> ViewsFromDetections(const std::vector<BoardObservation>& observations,
+                                             const CheckerboardSpec& board) {
+  const std::vector<Eigen::Vector3d> corners_K = board.CornersInBoard();
+  std::vector<HandEyeView> views;
+  for (const BoardObservation& obs : observations) {
+    HandEyeView view;
+    view.stem = obs.stem;
+    view.camera = obs.camera;
+    view.image_path = obs.image_path;
+    if (!obs.found) {
+      view.reason = obs.reason.empty() ? "board not found" : obs.reason;
+    } else if (obs.corners.size() != corners_K.size()) {
+      view.reason = std::to_string(obs.corners.size()) + " corners, the board has " +
+                    std::to_string(corners_K.size()) + ": wrong board size?";
+    } else {
+      for (size_t k = 0; k < obs.corners.size(); ++k) {
+        if (!obs.corners[k].allFinite()) continue;
+        view.points_K.push_back(corners_K[k]);
+        view.pixels.push_back(obs.corners[k]);
+        if (obs.corner_sigma_px.size() == obs.corners.size())
+          view.sigma_px.push_back(obs.corner_sigma_px[k]);
+      }
+    }
+    views.push_back(std::move(view));
+  }
+  return views;
+}
+
+HandEyeResult SolveHandEye(const HandEyeInput& input, const HandEyeOptions& options) {
+  return HandEyeProblem(input, options).Run();
+}
+
+std::map<std::string, SE3d> EstimateBoardPoses(const HandEyeInput& input,
+                                               const HandEyeOptions& options) {
+  HandEyeProblem problem(input, options);
+  problem.Prepare();
+  return problem.BoardPoses();
+}
+
+std::string SummarizeHandEye(const HandEyeResult& r) {
+  std::ostringstream s;
+  const std::string H = r.hand_frame(), W = r.world_frame();
+  const auto line = [&](const std::string& name, const TransformEstimate& t) {
+    const Eigen::Vector3d p = t.T.translation() * 1e3;
+    s << "  " << name << ": p = [" << Fixed(p.x(), 2) << ", " << Fixed(p.y(), 2) << ", "
+      << Fixed(p.z(), 2) << "] mm, rotation "
+      << Fixed(LogQuaternion(t.T.rotation()).norm() / kDeg, 3) << " deg; 1-sigma rotation ["
+      << Fixed(t.rotation_sigma_deg.x(), 4) << ", " << Fixed(t.rotation_sigma_deg.y(), 4) << ", "
+      << Fixed(t.rotation_sigma_deg.z(), 4) << "] deg, translation ["
+      << Fixed(t.translation_sigma_mm.x(), 3) << ", " << Fixed(t.translation_sigma_mm.y(), 3)
+      << ", " << Fixed(t.translation_sigma_mm.z(), 3) << "] mm\n";
+  };
+  s << "hand-eye (" << ToString(r.setup) << "): " << r.num_poses_used << " poses; "
+    << r.pairs.Summary() << "\n";
+  line("T_" + H + "_C0", r.camera0);
+  if (r.has_camera1) line("T_" + H + "_C1", r.camera1);
+  line("T_" + W + "_K", r.board);
+  s << "  residual RMS: camera 0 " << Fixed(r.rms_px[0], 3) << " px (" << r.num_points[0]
+    << " points)";
+  if (r.num_points[1] > 0)
+    s << ", camera 1 " << Fixed(r.rms_px[1], 3) << " px (" << r.num_points[1] << " points)";
+  s << "; robot corrections RMS " << Fixed(r.robot_rotation_rms_deg, 4) << " deg / "
+    << Fixed(r.robot_translation_rms_mm, 3) << " mm\n";
+  for (const std::string& w : r.warnings) s << "  warning: " << w << "\n";
+  return s.str();
+}
+
+}  // namespace dualspec::calib

@@ -1,0 +1,166 @@
+// Hand-eye calibration (docs/handeye.md): closed-form AX=XB and AX=ZB initial values, then one
+// Ceres problem over the reprojection of every board corner in every image through the robot
+// chain, with the robot poses as noisy inputs (their own prior residual), optionally the thermal
+// camera through T_C1_C0 (held or refined), robust loss, and the covariance of the result.
+#pragma once
+
+#include <Eigen/Core>
+#include <array>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "calib/detect/board_observation.h"
+#include "calib/dualspec/problem.h"
+#include "calib/handeye/closed_form.h"
+#include "estimation/io/robot_poses.h"
+#include "estimation/models/board/checkerboard.h"
+#include "estimation/models/camera/camera_intrinsics.h"
+#include "estimation/models/geometry/se3.h"
+
+namespace dualspec::calib {
+
+enum class HandEyeSetup {
+  kEyeInHand,  ///< cameras on the flange: solves T_E_C0 and T_B_K
+  kEyeToHand,  ///< cameras fixed, board on the flange: solves T_B_C0 and T_E_K
+};
+/// "eye_in_hand", "eye_to_hand".
+std::string ToString(HandEyeSetup setup);
+bool ParseHandEyeSetup(const std::string& name, HandEyeSetup* setup);
+
+/// One image: board points (in K) and where they were seen.
+struct HandEyeView {
+  std::string stem;
+  int camera = 0;  ///< 0 visible, 1 thermal
+  std::string image_path;
+  std::vector<Eigen::Vector3d> points_K;
+  std::vector<Eigen::Vector2d> pixels;
+  std::vector<double> sigma_px;  ///< per point; empty: HandEyeOptions::default_corner_sigma_px
+  /// Why the image cannot be used (from detection); non-empty views are reported and skipped.
+  std::string reason;
+};
+
+/// Views from checkerboard detections (missing corners left out; not-found images keep their
+/// reason).
+std::vector<HandEyeView> ViewsFromDetections(const std::vector<BoardObservation>& observations,
+                                             const CheckerboardSpec& board);
+
+struct HandEyeInput {
+  HandEyeSetup setup = HandEyeSetup::kEyeInHand;
+  /// cam0 visible, optionally cam1 thermal with T_Ci_C0[1] = T_C1_C0 (from the camchain).
+  CameraRig rig;
+  std::vector<io::RobotPose> robot_poses;  ///< T_B_E per stem, as the robot reports it
+  std::vector<HandEyeView> views;
+};
+
+struct HandEyeOptions {
+  /// 1-sigma of the robot's pose reports (isotropic rotation, per-axis translation).
+  double robot_rotation_sigma_deg = 0.02;
+  double robot_translation_sigma_mm = 0.1;
+  bool use_thermal = true;        ///< use camera-1 views (through T_C1_C0) when there are any
+  bool refine_extrinsic = false;  ///< free T_C1_C0 (else held at the camchain's value)
+  RobustLoss robust_loss = RobustLoss::kHuber;
+  double robust_loss_px = 1.0;
+  /// Corner 1-sigma when a view gives none (px); with estimate_noise only relative weights matter.
+  double default_corner_sigma_px = 0.2;
+  /// Re-estimate each camera's corner noise from its residuals (variance components), so that
+  /// pixels and robot priors are weighted by their actual noise and the covariance is honest.
+  bool estimate_noise = true;
+  int max_noise_rounds = 5;
+  /// Views with fewer points are skipped.
+  int min_points_per_view = 4;
+  MotionPairOptions pairs;
+  int max_iterations = 100;
+  int num_threads = 1;
+  bool verbose = false;
+};
+
+/// What happened to one image.
+struct HandEyeViewReport {
+  std::string stem;
+  int camera = 0;
+  std::string image_path;
+  bool used = false;
+  std::string reason;  ///< why not used
+  int num_points = 0;
+  double rms_px = 0.0;  ///< of the final solution
+  double max_px = 0.0;
+};
+
+/// What happened to one robot pose.
+struct HandEyePoseReport {
+  std::string stem;
+  bool used = false;
+  std::string reason;
+  int num_views = 0;
+  double rms_px = 0.0;  ///< over its views' points
+  /// Estimated minus reported T_B_E: rotation angle (deg) and translation (mm).
+  double robot_correction_deg = 0.0;
+  double robot_correction_mm = 0.0;
+};
+
+/// A transform with the covariance of [phi; p], R_true = R Exp(phi) (phi in the transform's
+/// source-frame axes) and p_true = p + dp, and the 1-sigmas of those in deg and mm.
+struct TransformEstimate {
+  SE3d T;
+  Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Zero();
+  Eigen::Vector3d rotation_sigma_deg = Eigen::Vector3d::Zero();
+  Eigen::Vector3d translation_sigma_mm = Eigen::Vector3d::Zero();
+  void SetCovariance(const Eigen::Matrix<double, 6, 6>& c);
+};
+
+struct HandEyeResult {
+  HandEyeSetup setup = HandEyeSetup::kEyeInHand;
+  /// X = T_H_C0: eye-in-hand T_E_C0, eye-to-hand T_B_C0.
+  TransformEstimate camera0;
+  /// T_H_C1 = X * T_C1_C0^-1 (chained), when the rig has a thermal camera.
+  bool has_camera1 = false;
+  TransformEstimate camera1;
+  /// Z = T_W_K: eye-in-hand T_B_K, eye-to-hand T_E_K.
+  TransformEstimate board;
+  /// T_C1_C0 as used (held or refined) and whether it was refined.
+  SE3d T_C1_C0;
+  bool extrinsic_refined = false;
+  bool thermal_used = false;
+
+  /// Closed-form values (for comparison): AX=XB (Park-Martin) and AX=ZB (Shah).
+  SE3d X_park;
+  SE3d X_shah;
+  SE3d Z_shah;
+  MotionPairReport pairs;
+
+  std::vector<HandEyeViewReport> views;  ///< every input view, in input order
+  std::vector<HandEyePoseReport> poses;  ///< every robot pose and every stem without one
+  /// Estimated T_B_E per used stem.
+  std::map<std::string, SE3d> robot_poses;
+  std::array<double, 2> rms_px = {0.0, 0.0};          ///< per camera, final residual RMS
+  std::array<double, 2> noise_sigma_px = {0.0, 0.0};  ///< estimated per-axis corner noise
+  std::array<int, 2> num_points = {0, 0};
+  double robot_rotation_rms_deg = 0.0;  ///< RMS robot correction
+  double robot_translation_rms_mm = 0.0;
+  int num_poses_used = 0;
+  int num_residuals = 0;
+  int num_parameters = 0;
+  double final_cost = 0.0;
+  std::vector<std::string> warnings;
+  double solve_seconds = 0.0;
+
+  /// Frame names of the setup: "E"/"B" for the hand H and world W.
+  std::string hand_frame() const { return setup == HandEyeSetup::kEyeInHand ? "E" : "B"; }
+  std::string world_frame() const { return setup == HandEyeSetup::kEyeInHand ? "B" : "E"; }
+};
+
+/// Solves the hand-eye problem. Throws HandEyeInputError (nothing solved) for an invalid rig,
+/// views that match no robot pose, fewer than 3 usable poses, degenerate motion (which motion to
+/// add), or a solution whose covariance is singular.
+HandEyeResult SolveHandEye(const HandEyeInput& input, const HandEyeOptions& options);
+
+/// The closed-form hand-eye step alone from board poses: PnP of every usable view (camera 0, or
+/// camera 1 through T_C1_C0), then per stem T_C0_K. For tests and comparisons.
+std::map<std::string, SE3d> EstimateBoardPoses(const HandEyeInput& input,
+                                               const HandEyeOptions& options);
+
+/// Text summary for the command line.
+std::string SummarizeHandEye(const HandEyeResult& result);
+
+}  // namespace dualspec::calib

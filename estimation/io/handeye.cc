@@ -1,0 +1,119 @@
+#include "estimation/io/handeye.h"
+
+#include <algorithm>
+
+#include "estimation/io/csv.h"
+#include "estimation/io/error.h"
+#include "estimation/io/yaml_util.h"
+
+namespace dualspec::io {
+namespace {
+
+std::vector<double> ToList(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
+
+HandEyeTransform ReadTransform(const YamlNode& root, const std::string& key) {
+  HandEyeTransform t;
+  t.T = root.Get(key, "add " + key + ": the 4x4 transform as a list of 4 rows").AsTransform();
+  if (const auto sigma = root.Find("sigma")) {
+    if (const auto entry = sigma->Find(key)) {
+      if (const auto r = entry->Find("rotation_deg")) {
+        const std::vector<double> v = r->AsDoubles(3);
+        t.sigma_rotation_deg = Eigen::Vector3d(v[0], v[1], v[2]);
+      }
+      if (const auto p = entry->Find("translation_mm")) {
+        const std::vector<double> v = p->AsDoubles(3);
+        t.sigma_translation_mm = Eigen::Vector3d(v[0], v[1], v[2]);
+      }
+      if ((t.sigma_rotation_deg.array() < 0).any() || (t.sigma_translation_mm.array() < 0).any())
+        entry->Fail("negative sigma", "sigmas are 1-sigma values, >= 0");
+    }
+  }
+  return t;
+}
+
+/// A CSV text field: no separator, no line break, not empty.
+std::string Field(std::string text) {
+  std::replace(text.begin(), text.end(), ',', ';');
+  std::replace(text.begin(), text.end(), '\n', ' ');
+  std::replace(text.begin(), text.end(), '\r', ' ');
+  if (text.empty() || text.front() == '#') text.insert(0, "-");
+  return text;
+}
+
+}  // namespace
+
+HandEyeCalibration ReadHandEye(const std::filesystem::path& file) {
+  const YamlNode root = YamlNode::LoadFile(file);
+  HandEyeCalibration c;
+  const YamlNode setup = root.Get("setup", "add setup: eye_in_hand or eye_to_hand");
+  const std::string name = setup.AsString();
+  if (name == "eye_in_hand") {
+    c.eye_in_hand = true;
+  } else if (name == "eye_to_hand") {
+    c.eye_in_hand = false;
+  } else {
+    setup.Fail("unknown setup '" + name + "'", "write setup: eye_in_hand or eye_to_hand");
+  }
+  c.camera0 = ReadTransform(root, c.Camera0Key());
+  c.board = ReadTransform(root, c.BoardKey());
+  c.has_camera1 = root.Has(c.Camera1Key());
+  if (c.has_camera1) c.camera1 = ReadTransform(root, c.Camera1Key());
+  if (const auto rms = root.Find("residual_rms_px")) {
+    const std::vector<double> v = rms->AsDoubles(2);
+    c.residual_rms_px = Eigen::Vector2d(v[0], v[1]);
+  }
+  if (const auto n = root.Find("num_poses")) {
+    c.num_poses = n->AsInt();
+    if (c.num_poses < 0) n->Fail("negative pose count", "write the number of poses used");
+  }
+  if (const auto robot = root.Find("robot_sigma")) {
+    if (const auto r = robot->Find("rotation_deg")) c.robot_sigma_rotation_deg = r->AsDouble();
+    if (const auto p = robot->Find("translation_mm")) c.robot_sigma_translation_mm = p->AsDouble();
+  }
+  return c;
+}
+
+void WriteHandEye(const std::filesystem::path& file, const HandEyeCalibration& c) {
+  YamlWriter yaml(file);
+  yaml.Comment("dualspec hand-eye calibration (docs/handeye.md). T_A_B maps B coordinates to A.");
+  yaml.String(0, "setup", c.eye_in_hand ? "eye_in_hand" : "eye_to_hand");
+  yaml.Matrix(0, c.Camera0Key(), c.camera0.T.Matrix());
+  if (c.has_camera1) yaml.Matrix(0, c.Camera1Key(), c.camera1.T.Matrix());
+  yaml.Matrix(0, c.BoardKey(), c.board.T.Matrix());
+  yaml.Comment(
+      "1-sigma: rotation (deg) of phi with R_true = R Exp(phi), translation (mm), per axis");
+  yaml.Key(0, "sigma");
+  const auto sigma = [&](const std::string& key, const HandEyeTransform& t) {
+    yaml.Key(1, key);
+    yaml.Numbers(2, "rotation_deg", ToList(t.sigma_rotation_deg));
+    yaml.Numbers(2, "translation_mm", ToList(t.sigma_translation_mm));
+  };
+  sigma(c.Camera0Key(), c.camera0);
+  if (c.has_camera1) sigma(c.Camera1Key(), c.camera1);
+  sigma(c.BoardKey(), c.board);
+  yaml.Numbers(0, "residual_rms_px", {c.residual_rms_px.x(), c.residual_rms_px.y()});
+  yaml.Integer(0, "num_poses", c.num_poses);
+  yaml.Key(0, "robot_sigma");
+  yaml.Number(1, "rotation_deg", c.robot_sigma_rotation_deg);
+  yaml.Number(1, "translation_mm", c.robot_sigma_translation_mm);
+  yaml.Commit();
+}
+
+void WriteHandEyePoseReport(const std::filesystem::path& file,
+                            const std::vector<HandEyePoseRow>& rows) {
+  CsvWriter csv(file,
+                "#stem,used,num_views,rms_px,robot_correction_deg,robot_correction_mm,reason");
+  for (const HandEyePoseRow& row : rows) {
+    csv.Text(Field(row.stem));
+    csv.Int(row.used ? 1 : 0);
+    csv.Int(row.num_views);
+    csv.Double(row.rms_px);
+    csv.Double(row.robot_correction_deg);
+    csv.Double(row.robot_correction_mm);
+    csv.Text(Field(row.reason.empty() ? "-" : row.reason));
+    csv.EndRow();
+  }
+  csv.Commit();
+}
+
+}  // namespace dualspec::io

@@ -1,0 +1,68 @@
+// handeye.yaml, the result of `dualspec handeye` (docs/formats.md, "Hand-eye input and output";
+// docs/handeye.md), and the per-pose residual report beside it.
+//
+//   setup: eye_in_hand                 # or eye_to_hand
+//   T_E_C0:                            # eye-to-hand: T_B_C0   (camera 0 in the hand frame H)
+//   - [r11, r12, r13, tx]  ...
+//   T_E_C1: ...                        # eye-to-hand: T_B_C1   (chained through T_C1_C0; optional)
+//   T_B_K: ...                         # eye-to-hand: T_E_K    (board in the world frame W)
+//   sigma:                             # 1-sigma: rotation (deg) of phi with R_true = R Exp(phi),
+//     T_E_C0: {rotation_deg: [x, y, z], translation_mm: [x, y, z]}   translation (mm)
+//     ...
+//   residual_rms_px: [cam0, cam1]      # final reprojection RMS per camera (0: not used)
+//   num_poses: 20
+#pragma once
+
+#include <Eigen/Core>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "estimation/models/geometry/se3.h"
+
+namespace dualspec::io {
+
+struct HandEyeTransform {
+  SE3d T;
+  Eigen::Vector3d sigma_rotation_deg = Eigen::Vector3d::Zero();
+  Eigen::Vector3d sigma_translation_mm = Eigen::Vector3d::Zero();
+};
+
+struct HandEyeCalibration {
+  bool eye_in_hand = true;
+  HandEyeTransform camera0;  ///< T_E_C0 (eye-in-hand) or T_B_C0 (eye-to-hand)
+  bool has_camera1 = false;
+  HandEyeTransform camera1;  ///< T_E_C1 or T_B_C1
+  HandEyeTransform board;    ///< T_B_K or T_E_K
+  Eigen::Vector2d residual_rms_px = Eigen::Vector2d::Zero();
+  int num_poses = 0;
+  double robot_sigma_rotation_deg = 0.0;  ///< the robot prior used (0: unknown)
+  double robot_sigma_translation_mm = 0.0;
+
+  /// The key names of the setup: "T_E_C0", "T_E_C1", "T_B_K" or "T_B_C0", "T_B_C1", "T_E_K".
+  std::string Camera0Key() const { return eye_in_hand ? "T_E_C0" : "T_B_C0"; }
+  std::string Camera1Key() const { return eye_in_hand ? "T_E_C1" : "T_B_C1"; }
+  std::string BoardKey() const { return eye_in_hand ? "T_B_K" : "T_E_K"; }
+};
+
+/// InputError (file:line, key) for a missing or unknown setup, a missing or non-rigid matrix, or
+/// malformed sigmas. Sigma entries are optional (0 when absent).
+HandEyeCalibration ReadHandEye(const std::filesystem::path& file);
+/// Writes atomically; OutputError for non-finite values.
+void WriteHandEye(const std::filesystem::path& file, const HandEyeCalibration& calibration);
+
+/// One row of OUT/handeye_poses.csv.
+struct HandEyePoseRow {
+  std::string stem;
+  bool used = false;
+  int num_views = 0;
+  double rms_px = 0.0;
+  double robot_correction_deg = 0.0;
+  double robot_correction_mm = 0.0;
+  std::string reason;  ///< why not used; empty when used
+};
+/// #stem,used,num_views,rms_px,robot_correction_deg,robot_correction_mm,reason
+void WriteHandEyePoseReport(const std::filesystem::path& file,
+                            const std::vector<HandEyePoseRow>& rows);
+
+}  // namespace dualspec::io

@@ -1,0 +1,136 @@
+// `dualspec simulate-handeye` + `dualspec handeye` end to end: a rendered eye-in-hand set with a
+// thermal camera gives handeye.yaml close to the truth and the per-pose report; bad input and
+// degenerate motion exit 2 and write nothing; a wrong command line exits 64.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "estimation/io/csv.h"
+#include "estimation/io/handeye.h"
+#include "estimation/io/robot_poses.h"
+#include "test_support.h"
+
+namespace dualspec {
+namespace {
+
+namespace fs = std::filesystem;
+using ::dualspec::testing::RunTool;
+using ::dualspec::testing::ToolRun;
+
+constexpr double kDeg = 3.14159265358979323846 / 180.0;
+
+/// One rendered set for the whole suite (rendering dominates the run time).
+const fs::path& RenderedSet() {
+  static const fs::path set = [] {
+    const fs::path dir = fs::path(DUALSPEC_BINARY_DIR) / "test_scratch" / "HandEyeCommand.set";
+    fs::remove_all(dir);
+    fs::create_directories(dir);
+    const ToolRun run = RunTool(
+        "simulate-handeye --sim_he_poses=12 --sim_he_thermal=80x60 "
+        "--seed=5 --out='" +
+            (dir / "SET").string() + "'",
+        dir / "simulate.log");
+    EXPECT_EQ(run.exit_code, 0) << run.output;
+    return dir / "SET";
+  }();
+  return set;
+}
+
+std::string HandEyeArgs(const fs::path& set, const fs::path& out) {
+  return "handeye --set='" + set.string() + "' --camchain='" +
+         (RenderedSet() / "truth" / "camchain.yaml").string() + "' --out='" + out.string() + "'";
+}
+
+TEST(HandEyeCommand, SolvesARenderedSet) {
+  const fs::path dir = testing::ScratchDir("run");
+  const fs::path out = dir / "OUT";
+  const ToolRun run = RunTool(HandEyeArgs(RenderedSet(), out), dir / "run.log");
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_NE(run.output.find("hand-eye (eye_in_hand): 12 poses"), std::string::npos) << run.output;
+  const io::HandEyeCalibration result = io::ReadHandEye(out / "handeye.yaml");
+  const io::HandEyeCalibration truth = io::ReadHandEye(RenderedSet() / "truth" / "handeye.yaml");
+  EXPECT_TRUE(result.eye_in_hand);
+  ASSERT_TRUE(result.has_camera1);
+  EXPECT_EQ(result.num_poses, 12);
+  for (const auto& [estimate, reference] :
+       {std::make_pair(result.camera0, truth.camera0),
+        std::make_pair(result.camera1, truth.camera1), std::make_pair(result.board, truth.board)}) {
+    const auto [angle, distance] = PoseDistance(estimate.T, reference.T);
+    EXPECT_LT(angle / kDeg, 4 * estimate.sigma_rotation_deg.norm());
+    EXPECT_LT(distance * 1e3, 4 * estimate.sigma_translation_mm.norm());
+    EXPECT_GT(estimate.sigma_rotation_deg.minCoeff(), 0.0);
+    EXPECT_LT(estimate.sigma_rotation_deg.maxCoeff(), 0.05);
+    EXPECT_LT(estimate.sigma_translation_mm.maxCoeff(), 0.5);
+  }
+  EXPECT_GT(result.residual_rms_px.x(), 0.0);
+  EXPECT_LT(result.residual_rms_px.x(), 0.3);
+  EXPECT_GT(result.residual_rms_px.y(), 0.0);
+  int rows = 0;
+  io::CsvReader poses(out / "handeye_poses.csv",
+                      {"stem", "used", "num_views", "rms_px", "robot_correction_deg",
+                       "robot_correction_mm", "reason"},
+                      "");
+  while (poses.Next()) {
+    ++rows;
+    EXPECT_EQ(poses.row().Int64(1), 1);
+    EXPECT_EQ(poses.row().Int64(2), 2);
+  }
+  EXPECT_EQ(rows, 12);
+}
+
+TEST(HandEyeCommand, BadInputWritesNothing) {
+  const fs::path dir = testing::ScratchDir("bad");
+  // A copy of the set whose robot poses are then broken in several ways.
+  const fs::path set = dir / "SET";
+  fs::copy(RenderedSet(), set, fs::copy_options::recursive);
+  const std::vector<io::RobotPose> poses = io::ReadRobotPoses(set / "robot_poses.csv");
+
+  // No robot poses at all.
+  fs::remove(set / "robot_poses.csv");
+  ToolRun run = RunTool(HandEyeArgs(set, dir / "OUT1"), dir / "run1.log");
+  EXPECT_EQ(run.exit_code, 2) << run.output;
+  EXPECT_NE(run.output.find("robot_poses.csv"), std::string::npos) << run.output;
+  EXPECT_FALSE(fs::exists(dir / "OUT1"));
+
+  // Two poses only.
+  io::WriteRobotPoses(set / "robot_poses.csv", {poses[0], poses[1]});
+  run = RunTool(HandEyeArgs(set, dir / "OUT2"), dir / "run2.log");
+  EXPECT_EQ(run.exit_code, 2) << run.output;
+  EXPECT_NE(run.output.find("at least 3 are needed"), std::string::npos) << run.output;
+  EXPECT_NE(run.output.find("Nothing was written"), std::string::npos) << run.output;
+  EXPECT_FALSE(fs::exists(dir / "OUT2"));
+
+  // Stems that match no image.
+  std::vector<io::RobotPose> renamed = poses;
+  for (io::RobotPose& pose : renamed) pose.stem = "pose_" + pose.stem;
+  io::WriteRobotPoses(set / "robot_poses.csv", renamed);
+  run = RunTool(HandEyeArgs(set, dir / "OUT3"), dir / "run3.log");
+  EXPECT_EQ(run.exit_code, 2) << run.output;
+  EXPECT_NE(run.output.find("no image stem matches a robot pose"), std::string::npos) << run.output;
+  EXPECT_FALSE(fs::exists(dir / "OUT3"));
+
+  // A malformed row.
+  {
+    std::ofstream bad(set / "robot_poses.csv");
+    bad << "#stem,p_x,p_y,p_z [m],q_w,q_x,q_y,q_z\nview_0000,0.1,0.2\n";
+  }
+  run = RunTool(HandEyeArgs(set, dir / "OUT4"), dir / "run4.log");
+  EXPECT_EQ(run.exit_code, 2) << run.output;
+  EXPECT_NE(run.output.find("robot_poses.csv:2"), std::string::npos) << run.output;
+  EXPECT_FALSE(fs::exists(dir / "OUT4"));
+}
+
+TEST(HandEyeCommand, WrongCommandLine) {
+  const fs::path dir = testing::ScratchDir("usage");
+  ToolRun run =
+      RunTool(HandEyeArgs(RenderedSet(), dir / "OUT") + " --setup=eye_on_hand", dir / "run.log");
+  EXPECT_EQ(run.exit_code, 64) << run.output;
+  run = RunTool("handeye --out='" + (dir / "OUT").string() + "'", dir / "run.log");
+  EXPECT_EQ(run.exit_code, 64) << run.output;
+  EXPECT_FALSE(fs::exists(dir / "OUT"));
+}
+
+}  // namespace
+}  // namespace dualspec

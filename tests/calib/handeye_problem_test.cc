@@ -1,0 +1,306 @@
+// The hand-eye refinement on synthetic corner observations (exact projections + Gaussian noise,
+// no rendering, for speed): accuracy against the truth, sigma consistency over seeds, both
+// setups, the thermal camera chained through T_C1_C0 (held and refined), robot noise kept out of
+// the camera, bad input.
+#include "calib/handeye/problem.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Core>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/core/eigen.hpp>
+
+#include <cmath>
+#include <random>
+
+#include "calib/handeye/simulation.h"
+#include "estimation/models/camera/camera.h"
+
+namespace dualspec::calib {
+namespace {
+
+constexpr double kDeg = 3.14159265358979323846 / 180.0;
+
+/// Error of an estimate in its [phi; p] parameterisation (R_true = R Exp(phi)), divided by the
+/// reported sigmas.
+Eigen::Matrix<double, 6, 1> NormalizedError(const TransformEstimate& e, const SE3d& truth) {
+  Eigen::Matrix<double, 6, 1> d;
+  d.head<3>() =
+      LogQuaternion(Eigen::Quaterniond(e.T.rotation().conjugate() * truth.rotation())) / kDeg;
+  d.tail<3>() = (truth.translation() - e.T.translation()) * 1e3;
+  Eigen::Matrix<double, 6, 1> sigma;
+  sigma << e.rotation_sigma_deg, e.translation_sigma_mm;
+  return d.cwiseQuotient(sigma);
+}
+
+HandEyeResult Solve(const HandEyeSimulation& sim, double pixel_sigma, uint64_t noise_seed,
+                    const HandEyeOptions& options = {}) {
+  std::mt19937_64 rng(noise_seed);
+  const auto poses = SampleHandEyePoses(sim);
+  return SolveHandEye(SyntheticHandEyeInput(sim, poses, pixel_sigma, &rng), options);
+}
+
+TEST(HandEyeProblem, SigmaConsistentOverSeeds) {
+  // 20 seeds of 20 eye-in-hand poses, visible camera only, 0.15 px corner noise, robot noise
+  // 0.02 deg / 0.1 mm: RMS of error/sigma per component close to 1.
+  double sum_rotation = 0.0, sum_translation = 0.0;
+  int n = 0;
+  double worst_rotation_deg = 0.0, worst_translation_mm = 0.0;
+  for (uint64_t seed = 1; seed <= 20; ++seed) {
+    const HandEyeSimulation sim = DefaultHandEyeSimulation(HandEyeSetup::kEyeInHand, 20, seed, 0);
+    const HandEyeResult r = Solve(sim, 0.15, 100 + seed);
+    const Eigen::Matrix<double, 6, 1> e = NormalizedError(r.camera0, sim.X);
+    sum_rotation += e.head<3>().squaredNorm();
+    sum_translation += e.tail<3>().squaredNorm();
+    n += 3;
+    const auto [angle, distance] = PoseDistance(r.camera0.T, sim.X);
+    worst_rotation_deg = std::max(worst_rotation_deg, angle / kDeg);
+    worst_translation_mm = std::max(worst_translation_mm, distance * 1e3);
+    EXPECT_NEAR(r.noise_sigma_px[0], 0.15, 0.02) << seed;
+  }
+  const double rms_rotation = std::sqrt(sum_rotation / n);
+  const double rms_translation = std::sqrt(sum_translation / n);
+  const double rms_all = std::sqrt((sum_rotation + sum_translation) / (2 * n));
+  std::cout << "RMS error/sigma over 20 seeds: rotation " << rms_rotation << ", translation "
+            << rms_translation << ", all " << rms_all << "; worst error " << worst_rotation_deg
+            << " deg, " << worst_translation_mm << " mm\n";
+  EXPECT_GE(rms_all, 0.7);
+  EXPECT_LE(rms_all, 1.5);
+  EXPECT_GE(rms_rotation, 0.6);
+  EXPECT_LE(rms_rotation, 1.6);
+  EXPECT_GE(rms_translation, 0.6);
+  EXPECT_LE(rms_translation, 1.6);
+  EXPECT_LT(worst_rotation_deg, 0.08);
+  EXPECT_LT(worst_translation_mm, 0.8);
+}
+
+TEST(HandEyeProblem, EyeToHand) {
+  const HandEyeSimulation sim = DefaultHandEyeSimulation(HandEyeSetup::kEyeToHand, 20, 7, 0);
+  const HandEyeResult r = Solve(sim, 0.15, 8);
+  const Eigen::Matrix<double, 6, 1> e = NormalizedError(r.camera0, sim.X);
+  EXPECT_LT(e.cwiseAbs().maxCoeff(), 4.0) << e.transpose();
+  const Eigen::Matrix<double, 6, 1> b = NormalizedError(r.board, sim.Z);
+  EXPECT_LT(b.cwiseAbs().maxCoeff(), 4.0) << b.transpose();
+  EXPECT_LT(PoseDistance(r.camera0.T, sim.X).first, 0.05 * kDeg);
+  EXPECT_LT(PoseDistance(r.camera0.T, sim.X).second, 1.0e-3);
+  EXPECT_EQ(r.hand_frame(), "B");
+}
+
+TEST(HandEyeProblem, ThermalChainedHeldAndRefined) {
+  const HandEyeSimulation sim = DefaultHandEyeSimulation(HandEyeSetup::kEyeInHand, 20, 11, 160);
+  const SE3d T_E_C1 = sim.X * sim.set.rig.T_Ci_C0[1].inverse();
+  for (const bool refine : {false, true}) {
+    HandEyeOptions options;
+    options.refine_extrinsic = refine;
+    const HandEyeResult r = Solve(sim, 0.15, 12, options);
+    ASSERT_TRUE(r.has_camera1);
+    EXPECT_TRUE(r.thermal_used);
+    EXPECT_EQ(r.extrinsic_refined, refine);
+    EXPECT_GT(r.num_points[1], 500);
+    const Eigen::Matrix<double, 6, 1> e = NormalizedError(r.camera1, T_E_C1);
+    EXPECT_LT(e.cwiseAbs().maxCoeff(), 4.0) << refine << ": " << e.transpose();
+    if (refine) {
+      // The refined extrinsic still matches the truth; its uncertainty widens that of T_E_C1.
+      EXPECT_LT(PoseDistance(r.T_C1_C0, sim.set.rig.T_Ci_C0[1]).second, 1e-3);
+      EXPECT_GT(r.camera1.translation_sigma_mm.norm(), r.camera0.translation_sigma_mm.norm());
+    } else {
+      EXPECT_EQ(PoseDistance(r.T_C1_C0, sim.set.rig.T_Ci_C0[1]).second, 0.0);
+    }
+  }
+}
+
+TEST(HandEyeProblem, RobotNoiseIsNotForcedIntoTheCamera) {
+  // Large robot noise (0.2 deg / 1 mm) told to the problem: the per-pose robot corrections absorb
+  // it and T_E_C0 stays consistent with its sigma; the estimated robot poses are closer to the
+  // truth than the reports.
+  HandEyeSimulation sim = DefaultHandEyeSimulation(HandEyeSetup::kEyeInHand, 20, 13, 0);
+  sim.robot_rotation_sigma_deg = 0.2;
+  sim.robot_translation_sigma_mm = 1.0;
+  HandEyeOptions options;
+  options.robot_rotation_sigma_deg = 0.2;
+  options.robot_translation_sigma_mm = 1.0;
+  const auto poses = SampleHandEyePoses(sim);
+  std::mt19937_64 rng(14);
+  const HandEyeResult r = SolveHandEye(SyntheticHandEyeInput(sim, poses, 0.15, &rng), options);
+  const Eigen::Matrix<double, 6, 1> e = NormalizedError(r.camera0, sim.X);
+  EXPECT_LT(e.cwiseAbs().maxCoeff(), 4.0) << e.transpose();
+  double reported = 0.0, estimated = 0.0;
+  for (const SimulatedHandEyePose& pose : poses) {
+    reported += PoseDistance(pose.T_B_E_reported, pose.T_B_E_true).first;
+    estimated += PoseDistance(r.robot_poses.at(pose.stem), pose.T_B_E_true).first;
+  }
+  EXPECT_LT(estimated, reported);
+  EXPECT_NEAR(r.robot_translation_rms_mm, std::sqrt(3.0) * 1.0, 0.8);
+  // Treating the robot as exact (sigmas 100 times too small) forces its error into T_E_C0: the
+  // result is worse and its sigma no longer covers the error.
+  HandEyeOptions forced = options;
+  forced.robot_rotation_sigma_deg = 0.02;
+  forced.robot_translation_sigma_mm = 0.1;
+  rng.seed(14);
+  const HandEyeResult f = SolveHandEye(SyntheticHandEyeInput(sim, poses, 0.15, &rng), forced);
+  const Eigen::Matrix<double, 6, 1> ef = NormalizedError(f.camera0, sim.X);
+  std::cout << "error/sigma with the robot prior " << e.cwiseAbs().maxCoeff()
+            << ", robot forced exact " << ef.cwiseAbs().maxCoeff() << "\n";
+  EXPECT_GT(ef.cwiseAbs().maxCoeff(), 2.0 * e.cwiseAbs().maxCoeff());
+  EXPECT_GT(PoseDistance(f.camera0.T, sim.X).second, PoseDistance(r.camera0.T, sim.X).second);
+}
+
+/// T_E_C0 of the best of OpenCV's five cv::calibrateHandEye methods (rotation and translation
+/// errors taken separately) from our PnP board poses and the reported robot poses.
+std::pair<double, double> BestOpenCvErrors(const HandEyeInput& input, const SE3d& truth) {
+  const std::map<std::string, SE3d> boards = EstimateBoardPoses(input, {});
+  std::vector<cv::Mat> R_g2b, t_g2b, R_t2c, t_t2c;
+  for (const io::RobotPose& pose : input.robot_poses) {
+    const auto it = boards.find(pose.stem);
+    if (it == boards.end()) continue;
+    // Fresh matrices each time: eigen2cv writes into an existing buffer of the same size.
+    cv::Mat Rg, tg, Rc, tc;
+    cv::eigen2cv(Eigen::Matrix3d(pose.T_B_E.R()), Rg);
+    cv::eigen2cv(Eigen::Vector3d(pose.T_B_E.translation()), tg);
+    cv::eigen2cv(Eigen::Matrix3d(it->second.R()), Rc);
+    cv::eigen2cv(Eigen::Vector3d(it->second.translation()), tc);
+    R_g2b.push_back(Rg);
+    t_g2b.push_back(tg);
+    R_t2c.push_back(Rc);
+    t_t2c.push_back(tc);
+  }
+  double best_r = 1e9, best_t = 1e9;
+  for (const cv::HandEyeCalibrationMethod method :
+       {cv::CALIB_HAND_EYE_TSAI, cv::CALIB_HAND_EYE_PARK, cv::CALIB_HAND_EYE_HORAUD,
+        cv::CALIB_HAND_EYE_ANDREFF, cv::CALIB_HAND_EYE_DANIILIDIS}) {
+    cv::Mat R, t;
+    try {
+      cv::calibrateHandEye(R_g2b, t_g2b, R_t2c, t_t2c, R, t, method);
+    } catch (const cv::Exception&) {
+      // OpenCV 4.6 throws now and then ("determinant(R) is null"); that method has no answer.
+      continue;
+    }
+    Eigen::Matrix3d Re;
+    Eigen::Vector3d te;
+    cv::cv2eigen(R, Re);
+    cv::cv2eigen(t, te);
+    const auto [angle, distance] = PoseDistance(SE3d(Eigen::Matrix3d(ProjectToSO3(Re)), te), truth);
+    best_r = std::min(best_r, angle / kDeg);
+    best_t = std::min(best_t, distance * 1e3);
+  }
+  return {best_r, best_t};
+}
+
+TEST(HandEyeProblem, HalvesTheBestOpenCvErrorAtRealCornerNoise) {
+  // The robot noise (0.02 deg / 0.1 mm) and 0.5 px corner noise (the ViSP Franka set's
+  // residual is 0.44 px), synthetic corners: where the image limits the result as much as the
+  // robot, the joint problem weights every corner and every robot pose and the closed forms on
+  // PnP poses do not. Over 8 seeds of 20 poses, RMS error of T_E_C0 at most half of the best
+  // OpenCV method's (rotation and translation separately).
+  double ours_r = 0, ours_t = 0, cv_r = 0, cv_t = 0;
+  constexpr int kSeeds = 8;
+  for (uint64_t seed = 1; seed <= kSeeds; ++seed) {
+    HandEyeSimulation sim = DefaultHandEyeSimulation(HandEyeSetup::kEyeInHand, 20, 40 + seed, 0);
+    sim.robot_rotation_sigma_deg = 0.02;
+    sim.robot_translation_sigma_mm = 0.1;
+    std::mt19937_64 rng(seed);
+    const HandEyeInput input = SyntheticHandEyeInput(sim, SampleHandEyePoses(sim), 0.5, &rng);
+    HandEyeOptions options;
+    options.robot_rotation_sigma_deg = 0.02;
+    options.robot_translation_sigma_mm = 0.1;
+    const HandEyeResult r = SolveHandEye(input, options);
+    const auto [angle, distance] = PoseDistance(r.camera0.T, sim.X);
+    ours_r += std::pow(angle / kDeg, 2);
+    ours_t += std::pow(distance * 1e3, 2);
+    const auto [best_r, best_t] = BestOpenCvErrors(input, sim.X);
+    cv_r += best_r * best_r;
+    cv_t += best_t * best_t;
+  }
+  ours_r = std::sqrt(ours_r / kSeeds);
+  ours_t = std::sqrt(ours_t / kSeeds);
+  cv_r = std::sqrt(cv_r / kSeeds);
+  cv_t = std::sqrt(cv_t / kSeeds);
+  std::cout << "0.5 px corners, robot 0.02 deg / 0.1 mm, RMS over " << kSeeds << " seeds: ours "
+            << ours_r << " deg / " << ours_t << " mm; best OpenCV " << cv_r << " deg / " << cv_t
+            << " mm\n";
+  EXPECT_LE(ours_r, 0.5 * cv_r);
+  EXPECT_LE(ours_t, 0.5 * cv_t);
+}
+
+HandEyeInput BaseInput() {
+  const HandEyeSimulation sim = DefaultHandEyeSimulation(HandEyeSetup::kEyeInHand, 6, 21, 0);
+  std::mt19937_64 rng(1);
+  return SyntheticHandEyeInput(sim, SampleHandEyePoses(sim), 0.1, &rng);
+}
+
+std::string ErrorOf(const HandEyeInput& input, const HandEyeOptions& options = {}) {
+  try {
+    SolveHandEye(input, options);
+  } catch (const HandEyeInputError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(HandEyeProblem, BadInputGivesClearErrors) {
+  EXPECT_EQ(ErrorOf(BaseInput()), "");
+  {
+    HandEyeInput input = BaseInput();
+    for (io::RobotPose& pose : input.robot_poses) pose.stem = "robot_" + pose.stem;
+    EXPECT_NE(ErrorOf(input).find("no image stem matches a robot pose"), std::string::npos)
+        << ErrorOf(input);
+  }
+  {
+    HandEyeInput input = BaseInput();
+    input.robot_poses.resize(2);
+    EXPECT_NE(ErrorOf(input).find("2 robot poses with a usable board view"), std::string::npos)
+        << ErrorOf(input);
+  }
+  {
+    HandEyeInput input = BaseInput();
+    for (HandEyeView& view : input.views) view.pixels.resize(3), view.points_K.resize(3);
+    EXPECT_NE(ErrorOf(input).find("0 robot poses with a usable board view"), std::string::npos)
+        << ErrorOf(input);
+  }
+  {
+    HandEyeInput input = BaseInput();
+    input.rig.cameras[0].params[0] = -1;
+    EXPECT_NE(ErrorOf(input).find("camera rig"), std::string::npos) << ErrorOf(input);
+  }
+  {
+    HandEyeInput input = BaseInput();
+    input.views.push_back(input.views.front());
+    EXPECT_NE(ErrorOf(input).find("have the stem"), std::string::npos) << ErrorOf(input);
+  }
+  {
+    HandEyeOptions options;
+    options.robot_rotation_sigma_deg = 0;
+    EXPECT_NE(ErrorOf(BaseInput(), options).find("sigmas must be positive"), std::string::npos);
+  }
+}
+
+TEST(HandEyeProblem, RotationsAboutOneAxisOnlyAreRejected) {
+  // The flange turns about its own z only (a wrist-only motion), the board seen each time.
+  HandEyeSimulation sim = DefaultHandEyeSimulation(HandEyeSetup::kEyeInHand, 6, 31, 0);
+  const SE3d T_B_E0 = SampleHandEyePoses(sim).front().T_B_E_true;
+  HandEyeInput input;
+  input.setup = HandEyeSetup::kEyeInHand;
+  input.rig = sim.set.rig;
+  const Camera camera = *Camera::Create(sim.set.rig.cameras[0]);
+  for (int i = 0; i < 6; ++i) {
+    const std::string stem = "pose_" + std::to_string(i);
+    const SE3d T_B_E = T_B_E0 * SE3d(ExpQuaternion(Eigen::Vector3d(0, 0, (i - 2.5) * 4 * kDeg)),
+                                     Eigen::Vector3d(0.01 * i, 0, 0));
+    input.robot_poses.push_back({stem, T_B_E});
+    const SE3d T_C0_K = sim.X.inverse() * T_B_E.inverse() * sim.Z;
+    HandEyeView view;
+    view.stem = stem;
+    for (const Eigen::Vector3d& p : sim.set.board.CornersInBoard()) {
+      Eigen::Vector2d px;
+      if (!camera.Project(T_C0_K * p, &px)) continue;
+      view.points_K.push_back(p);
+      view.pixels.push_back(px);
+    }
+    input.views.push_back(view);
+  }
+  const std::string error = ErrorOf(input);
+  EXPECT_NE(error.find("about (nearly) the same axis"), std::string::npos) << error;
+}
+
+}  // namespace
+}  // namespace dualspec::calib

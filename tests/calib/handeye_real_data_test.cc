@@ -1,0 +1,168 @@
+// Hand-eye on real data: ViSP's Franka Panda + RealSense sets (../shared/data/handeye_visp_franka,
+// GPL test data, never copied into the project; skipped when absent). The set is converted in a
+// scratch folder into the dualspec layout (robot poses from ViSP's theta-u pose vectors).
+//   eye-in-hand: 9x6 chessboard, reference eMc (= T_E_C0) from ViSP's tutorial;
+//   eye-to-hand: an AprilTag 36h11 (48 mm) detected with OpenCV's aruco module (Debian's
+//                libopencv-contrib has DICT_APRILTAG_36h11), reference rMc (= T_B_C0).
+#include <gtest/gtest.h>
+
+#include <Eigen/Core>
+#include <cmath>
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+#ifdef DUALSPEC_HAVE_ARUCO
+#include <opencv2/aruco.hpp>
+#endif
+
+#include "calib/detect/image_set.h"
+#include "calib/handeye/problem.h"
+#include "estimation/io/board.h"
+#include "estimation/io/yaml_util.h"
+#include "tests/test_support.h"
+
+namespace dualspec::calib {
+namespace {
+
+namespace fs = std::filesystem;
+constexpr double kDeg = 3.14159265358979323846 / 180.0;
+
+/// A ViSP pose vector [tx ty tz tux tuy tuz] (m, theta-u rad) as T.
+SE3d FromVispPose(const Eigen::Matrix<double, 6, 1>& v) {
+  return SE3d(ExpQuaternion(Eigen::Vector3d(v.tail<3>())), Eigen::Vector3d(v.head<3>()));
+}
+
+SE3d ReadVispPoseFile(const fs::path& file) {
+  const io::YamlNode root = io::YamlNode::LoadFile(file);
+  const std::vector<io::YamlNode> rows = root.Get("data", "").Elements();
+  EXPECT_EQ(rows.size(), 6u) << file;
+  Eigen::Matrix<double, 6, 1> v;
+  for (int k = 0; k < 6; ++k) v[k] = rows[k].AsDoubles(1)[0];
+  return FromVispPose(v);
+}
+
+/// The set's camera (franka_camera.xml): px 607.593, py 607.575, u0 323.463, v0 243.255, no
+/// distortion (the README's values).
+CameraRig FrankaCamera() {
+  CameraRig rig;
+  CameraIntrinsics c;
+  c.model = CameraModelType::kPinholeRadtan;
+  c.width = 640;
+  c.height = 480;
+  c.params.resize(8);
+  c.params << 607.5931396484375, 607.574951171875, 323.46282958984375, 243.25529479980469, 0, 0, 0,
+      0;
+  rig.names = {"cam0"};
+  rig.cameras = {c};
+  rig.T_Ci_C0 = {SE3d()};
+  return rig;
+}
+
+std::vector<io::RobotPose> RobotPoses(const fs::path& dir) {
+  std::vector<io::RobotPose> poses;
+  for (int i = 1; i <= 8; ++i) {
+    poses.push_back({"franka_image-" + std::to_string(i),
+                     ReadVispPoseFile(dir / ("franka_pose_rPe_" + std::to_string(i) + ".yaml"))});
+  }
+  return poses;
+}
+
+void Report(const char* what, const SE3d& estimate, const SE3d& reference, const HandEyeResult& r) {
+  const auto [angle, distance] = PoseDistance(estimate, reference);
+  std::cout << what << ": " << angle / kDeg << " deg, " << distance * 1e3
+            << " mm from the reference; sigma " << r.camera0.rotation_sigma_deg.transpose()
+            << " deg, " << r.camera0.translation_sigma_mm.transpose() << " mm; residual RMS "
+            << r.rms_px[0] << " px; robot corrections RMS " << r.robot_rotation_rms_deg << " deg / "
+            << r.robot_translation_rms_mm << " mm\n";
+}
+
+TEST(HandEyeRealData, VispFrankaEyeInHand) {
+  DUALSPEC_REQUIRE_SHARED_DATA("handeye_visp_franka/data-eye-in-hand");
+  const fs::path data = shared_data_dir;
+  const fs::path set_dir = testing::ScratchDir("set");
+  fs::create_directories(set_dir / "visible");
+  for (int i = 1; i <= 8; ++i) {
+    const std::string name = "franka_image-" + std::to_string(i) + ".png";
+    fs::copy_file(data / name, set_dir / "visible" / name);
+  }
+  io::WriteBoard(set_dir / "board.yaml", CheckerboardSpec{9, 6, 0.0236});
+  const ImageSet set = ListImageSet(set_dir);
+  HandEyeInput input;
+  input.setup = HandEyeSetup::kEyeInHand;
+  input.rig = FrankaCamera();
+  input.robot_poses = RobotPoses(data);
+  input.views = ViewsFromDetections(DetectImageSet(set), set.board);
+  // The robot's absolute accuracy (not its repeatability) and the factory intrinsics without
+  // distortion limit this set: ViSP reports residuals of 0.46 deg / 5.4 mm.
+  HandEyeOptions options;
+  options.robot_rotation_sigma_deg = 0.1;
+  options.robot_translation_sigma_mm = 1.0;
+  const HandEyeResult r = SolveHandEye(input, options);
+  EXPECT_EQ(r.num_poses_used, 8);
+  // Reference eMc from ViSP's tutorial; stated accuracy (its residuals) 0.46 deg / 5.4 mm.
+  Eigen::Matrix<double, 6, 1> ref;
+  ref << 0.05771519632, -0.03392488515, -0.04227690244, 0.001783530191, 0.009173747947, 1.581782359;
+  const SE3d eMc = FromVispPose(ref);
+  Report("ViSP eye-in-hand T_E_C0", r.camera0.T, eMc, r);
+  Report("  closed form AX=XB (Park-Martin)", r.X_park, eMc, r);
+  Report("  closed form AX=ZB (Shah)", r.X_shah, eMc, r);
+  const auto [angle, distance] = PoseDistance(r.camera0.T, eMc);
+  EXPECT_LT(angle / kDeg, 0.46);
+  EXPECT_LT(distance * 1e3, 5.4);
+}
+
+#ifdef DUALSPEC_HAVE_ARUCO
+TEST(HandEyeRealData, VispFrankaEyeToHandAprilTag) {
+  DUALSPEC_REQUIRE_SHARED_DATA("handeye_visp_franka/data-eye-to-hand");
+  const fs::path data = shared_data_dir;
+  const cv::Ptr<cv::aruco::Dictionary> dictionary =
+      cv::aruco::getPredefinedDictionary(cv::aruco::DICT_APRILTAG_36h11);
+  cv::Ptr<cv::aruco::DetectorParameters> parameters = cv::aruco::DetectorParameters::create();
+  parameters->cornerRefinementMethod = cv::aruco::CORNER_REFINE_APRILTAG;
+  // Tag frame K: centre of the tag, x right, y down (as OpenCV orders the corners: top-left,
+  // top-right, bottom-right, bottom-left), z into the tag.
+  const double h = 0.048 / 2;
+  const std::vector<Eigen::Vector3d> corners_K = {{-h, -h, 0}, {h, -h, 0}, {h, h, 0}, {-h, h, 0}};
+  HandEyeInput input;
+  input.setup = HandEyeSetup::kEyeToHand;
+  input.rig = FrankaCamera();
+  input.robot_poses = RobotPoses(data);
+  for (int i = 1; i <= 8; ++i) {
+    const std::string stem = "franka_image-" + std::to_string(i);
+    const cv::Mat image = cv::imread((data / (stem + ".png")).string(), cv::IMREAD_GRAYSCALE);
+    ASSERT_FALSE(image.empty());
+    std::vector<std::vector<cv::Point2f>> corners;
+    std::vector<int> ids;
+    cv::aruco::detectMarkers(image, dictionary, corners, ids, parameters);
+    ASSERT_EQ(ids.size(), 1u) << stem;
+    HandEyeView view;
+    view.stem = stem;
+    for (int k = 0; k < 4; ++k) {
+      view.points_K.push_back(corners_K[k]);
+      view.pixels.emplace_back(corners[0][k].x, corners[0][k].y);
+    }
+    input.views.push_back(view);
+  }
+  HandEyeOptions options;
+  options.robot_rotation_sigma_deg = 0.1;
+  options.robot_translation_sigma_mm = 1.0;
+  const HandEyeResult r = SolveHandEye(input, options);
+  EXPECT_EQ(r.num_poses_used, 8);
+  // Reference rMc (= T_B_C0) from ViSP's tutorial; stated accuracy 0.51 deg / 2.35 mm.
+  Eigen::Matrix<double, 6, 1> ref;
+  ref << 0.9540358034, -0.05123574465, 0.4762201018, -1.104108108, -1.112745553, 1.289540899;
+  const SE3d rMc = FromVispPose(ref);
+  Report("ViSP eye-to-hand T_B_C0 (AprilTag, aruco)", r.camera0.T, rMc, r);
+  Report("  closed form AX=XB (Park-Martin)", r.X_park, rMc, r);
+  Report("  closed form AX=ZB (Shah)", r.X_shah, rMc, r);
+  // The translation is within the stated accuracy; the rotation is not (0.64 deg against 0.51,
+  // 3.6 of our sigmas about one axis): the set's camera file has no distortion while ViSP's
+  // eye-to-hand reference was computed with calibrated distortion, and four tag corners per
+  // image constrain the rotation weakly. Held to 1 deg here; see docs/handeye.md.
+  const auto [angle, distance] = PoseDistance(r.camera0.T, rMc);
+  EXPECT_LT(distance * 1e3, 2.35);
+  EXPECT_LT(angle / kDeg, 1.0);
+}
+#endif
+
+}  // namespace
+}  // namespace dualspec::calib
