@@ -14,8 +14,9 @@
 #include "estimation/filter/ekf_runner.h"
 #include "estimation/io/asl_dataset.h"
 #include "estimation/metrics/trajectory_metrics.h"
+#include "estimation/smoother/smoother_run.h"
 
-DEFINE_string(mode, "ekf", "estimator: ekf (window and batch are not available yet)");
+DEFINE_string(mode, "ekf", "estimator: ekf, window or batch (smoothers, docs/smoother.md)");
 DEFINE_string(variant, "standard",
               "ekf variant: standard (15-state error-state EKF with biases and gating) or "
               "thesis (the thesis' 10-state filter, equations corrected)");
@@ -25,6 +26,9 @@ DEFINE_string(init, "vo",
 DEFINE_double(gate_probability, 0.999,
               "chi-square gate of the standard variant: VO rows with a NIS above this quantile "
               "(6 dof) are rejected");
+DEFINE_string(static_init, "off",
+              "standard variant: auto (zero-velocity updates while the IMU finds the rig at rest "
+              "at the start; assumes a target static in the inertial frame) or off");
 
 namespace dualspec::app {
 namespace {
@@ -58,6 +62,10 @@ void PrintCounts(const filter::EkfRunResult& run, const io::AslDataset& ds) {
         s.used_for_init, s.before_init, s.no_imu);
   }
   std::printf("  initialisations: %d, warnings: %d\n", c.initialisations, c.warnings);
+  if (c.static_start)
+    std::printf("  static start: at rest until %.3f s, %d zero-velocity updates (%d rejected)\n",
+                1e-9 * static_cast<double>(c.static_start_end_ns), c.zero_velocity_updates,
+                c.zero_velocity_rejected);
 }
 
 void PrintMetrics(const metrics::EkfMetrics& m) {
@@ -76,10 +84,13 @@ void PrintMetrics(const metrics::EkfMetrics& m) {
 
 int Run() {
   // Every flag is checked before anything is read or written.
-  if (FLAGS_mode == "window" || FLAGS_mode == "batch")
-    return Usage("--mode " + FLAGS_mode +
-                 " is not available yet: only --mode ekf is implemented in this version");
-  if (FLAGS_mode != "ekf") return Usage("unknown --mode '" + FLAGS_mode + "' (one of ekf)");
+  // ekf, or a smoother (window, batch) that starts from the standard EKF's run.
+  const std::optional<smoother::SmootherMode> smoother_mode =
+      smoother::ParseSmootherMode(FLAGS_mode);
+  if (FLAGS_mode != "ekf" && !smoother_mode)
+    return Usage("unknown --mode '" + FLAGS_mode + "' (ekf, window or batch)");
+  if (smoother_mode && FLAGS_variant != "standard")
+    return Usage("--variant " + FLAGS_variant + " applies to --mode ekf only");
   filter::EkfRunOptions options;
   if (FLAGS_variant == "standard") {
     options.variant = filter::FilterVariant::kStandard;
@@ -98,6 +109,12 @@ int Run() {
   if (!(FLAGS_gate_probability > 0.0 && FLAGS_gate_probability < 1.0))
     return Usage("--gate_probability must be in (0, 1)");
   options.ekf.gate_probability = FLAGS_gate_probability;
+  if (FLAGS_static_init == "auto" || FLAGS_static_init == "off") {
+    options.static_init.mode =
+        FLAGS_static_init == "auto" ? filter::StaticInitMode::kAuto : filter::StaticInitMode::kOff;
+  } else {
+    return Usage("unknown --static_init '" + FLAGS_static_init + "' (auto or off)");
+  }
   if (FLAGS_dataset.empty()) return Usage("--dataset is required (an ASL dataset folder)");
   if (FLAGS_out.empty()) return Usage("--out is required (the folder to write the results to)");
   const fs::path out = FLAGS_out;
@@ -109,6 +126,9 @@ int Run() {
   filter::EkfRunResult run;
   try {
     run = filter::RunEkf(dataset, options);
+    if (smoother_mode)
+      run = smoother::RunSmootherMode(dataset, run, *smoother_mode, smoother::SmootherOptions())
+                .record;
   } catch (const filter::EkfInputError& e) {
     std::cerr << "dualspec estimate: error: " << FLAGS_dataset << ": " << e.what()
               << ". Nothing was written.\n";
@@ -140,13 +160,13 @@ int Run() {
 
 DUALSPEC_REGISTER_COMMAND(
     estimate, "estimate", "estimate the IMU trajectory in the target frame from IMU and VO",
-    "dualspec estimate --dataset DS --mode ekf --out OUT [--variant standard|thesis] "
-    "[--init vo|groundtruth] [--gate_probability P]\n\n"
+    "dualspec estimate --dataset DS --mode ekf|window|batch --out OUT [--variant standard|thesis] "
+    "[--init vo|groundtruth] [--gate_probability P] [--static_init auto|off]\n\n"
     "Runs the filter over DS (ASL layout: imu0, vo0, vo1, sensors.yaml, optional ground truth) "
     "and writes OUT/trajectory.tum (T_T_I at every IMU sample after initialisation), "
     "OUT/sigma.csv (1-sigma of attitude [rad], position, velocity and biases), OUT/updates.csv "
     "(every VO row: stream, status, NIS) and, with ground truth, OUT/metrics.yaml (ATE, NEES). "
     "Prints the counts of IMU samples, updates per stream and gaps (docs/ekf.md).",
-    {"dataset", "mode", "variant", "init", "gate_probability", "out"}, Run);
+    {"dataset", "mode", "variant", "init", "gate_probability", "static_init", "out"}, Run);
 
 }  // namespace dualspec::app

@@ -15,6 +15,7 @@
 #include <stdexcept>
 
 #include "estimation/io/atomic_file.h"
+#include "estimation/io/report_script.h"
 #include "estimation/models/geometry/so3.h"
 
 namespace dualspec::calib {
@@ -163,42 +164,6 @@ std::string CsvField(const std::string& text) {
 std::string ImageStatus(const ImageReport& image) {
   return image.used ? "used" : (image.found ? "rejected" : "not_found");
 }
-
-std::string ShellQuote(const std::string& text) {
-  std::string quoted = "'";
-  for (const char ch : text) quoted += ch == '\'' ? std::string("'\\''") : std::string(1, ch);
-  return quoted + "'";
-}
-
-std::string ReadFile(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream contents;
-  contents << in.rdbuf();
-  return contents.str();
-}
-
-/// A fresh folder under the system's temporary directory, removed with this object.
-class TempDir {
- public:
-  TempDir() {
-    std::random_device device;
-    for (int attempt = 0; attempt < 100; ++attempt) {
-      path_ = std::filesystem::temp_directory_path() /
-              ("dualspec_report_" + std::to_string(::getpid()) + "_" + std::to_string(device()));
-      std::error_code error;
-      if (std::filesystem::create_directory(path_, error)) return;
-    }
-    throw std::runtime_error("cannot create a temporary folder for the report");
-  }
-  ~TempDir() {
-    std::error_code error;
-    std::filesystem::remove_all(path_, error);
-  }
-  const std::filesystem::path& path() const { return path_; }
-
- private:
-  std::filesystem::path path_;
-};
 
 }  // namespace
 
@@ -420,61 +385,13 @@ std::string ReportJson(const CalibrationResult& result) {
   return json.str();
 }
 
-std::filesystem::path FindReportScript() {
-  const std::string name = "calibration_report.py";
-  if (const char* env = std::getenv("DUALSPEC_REPORT_SCRIPT")) {
-    if (std::filesystem::is_regular_file(env)) return env;
-  }
-  std::error_code error;
-  const std::filesystem::path exe = std::filesystem::read_symlink("/proc/self/exe", error);
-  if (error) return {};
-  // Installed: <prefix>/bin/dualspec -> <prefix>/share/dualspec/calibration_report.py.
-  const std::filesystem::path installed =
-      exe.parent_path().parent_path() / "share" / "dualspec" / name;
-  if (std::filesystem::is_regular_file(installed)) return installed;
-  // Build tree inside the source tree: walk up to the folder holding scripts/.
-  for (std::filesystem::path dir = exe.parent_path(); !dir.empty() && dir != dir.root_path();
-       dir = dir.parent_path()) {
-    if (std::filesystem::is_regular_file(dir / "scripts" / name)) return dir / "scripts" / name;
-  }
-  return {};
-}
-
 std::string RenderReportHtml(const CalibrationResult& result, const OutputOptions& options) {
-  std::filesystem::path script = options.report_script;
-  if (script.empty()) script = FindReportScript();
-  if (script.empty() || !std::filesystem::is_regular_file(script)) {
-    throw std::runtime_error(
-        "the report script calibration_report.py was not found" +
-        (script.empty() ? std::string() : " at " + script.string()) +
-        "; set DUALSPEC_REPORT_SCRIPT or --report_script, or run with --report=false");
-  }
-  std::string python = options.python;
-  if (python.empty())
-    python = std::filesystem::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
-  const TempDir temp;
-  const std::filesystem::path data = temp.path() / "report.json";
-  const std::filesystem::path html = temp.path() / "report.html";
-  const std::filesystem::path log = temp.path() / "report.log";
-  {
-    std::ofstream out(data);
-    out << ReportJson(result);
-    if (!out) throw std::runtime_error("cannot write " + data.string());
-  }
-  const std::string command = ShellQuote(python) + " " + ShellQuote(script.string()) + " --data " +
-                              ShellQuote(data.string()) + " --out " + ShellQuote(html.string()) +
-                              " > " + ShellQuote(log.string()) + " 2>&1";
-  const int status = std::system(command.c_str());
-  if (status != 0 || !std::filesystem::is_regular_file(html)) {
-    // Exit code 3: matplotlib is missing (see the script).
-    const bool no_matplotlib = WIFEXITED(status) && WEXITSTATUS(status) == 3;
-    throw std::runtime_error("the report script failed (" + python + " " + script.string() +
-                             "):\n" + ReadFile(log) +
-                             (no_matplotlib ? "Install python3-matplotlib (Debian), or run with "
-                                              "--report=false"
-                                            : "Run with --report=false to skip the report"));
-  }
-  return ReadFile(html);
+  const std::filesystem::path script = options.report_script.empty()
+                                           ? io::FindReportScript("calibration_report.py")
+                                           : std::filesystem::path(options.report_script);
+  const std::string python = options.python.empty() ? io::DefaultPython() : options.python;
+  return io::RenderHtmlReport(ReportJson(result), script, python,
+                              "set --report_script, or run with --report=false");
 }
 
 void WriteCalibrationOutputs(const CalibrationResult& result, const std::filesystem::path& out_dir,

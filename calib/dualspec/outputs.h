@@ -15,7 +15,7 @@ namespace dualspec::calib {
 struct OutputOptions {
   bool opencv = false;  ///< also camchain_opencv.yml
   bool report = true;   ///< report.html (needs Python 3 with matplotlib)
-  /// scripts/calibration_report.py; empty: FindReportScript().
+  /// scripts/calibration_report.py; empty: io::FindReportScript("calibration_report.py").
   std::filesystem::path report_script;
   /// The Python interpreter; empty: /usr/bin/python3 when it exists (Debian's, with
   /// python3-matplotlib), else python3 on the PATH.
@@ -48,10 +48,6 @@ std::string ReportJson(const CalibrationResult& result);
 /// Runs the report script on ReportJson and returns the self-contained HTML. Throws
 /// std::runtime_error (with the script's error output) when it fails.
 std::string RenderReportHtml(const CalibrationResult& result, const OutputOptions& options);
-
-/// scripts/calibration_report.py: $DUALSPEC_REPORT_SCRIPT, then <prefix>/share/dualspec/ beside
-/// the running executable, then scripts/ in the folders above it (a build tree). Empty when none.
-std::filesystem::path FindReportScript();
 
 /// Writes OUT/camchain.yaml, residuals.csv, corners.vnl, camchain_opencv.yml (options.opencv) and
 /// report.html (options.report). Everything is generated before the first file is written.

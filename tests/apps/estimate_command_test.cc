@@ -131,6 +131,33 @@ TEST(EstimateCommand, WritesWellFormedOutputs) {
   EXPECT_EQ(files, 4);
 }
 
+double AtePositionRms(const fs::path& metrics_yaml) {
+  return YAML::LoadFile(metrics_yaml.string())["ate"]["position_rms_m"].as<double>();
+}
+
+// The smoothers write the EKF's outputs, and on this small dataset do at least as well as it.
+TEST(EstimateCommand, SmootherModesWriteTheSameOutputs) {
+  const fs::path root = testing::ScratchDir("smoothers");
+  const fs::path ds = WriteSmallDataset(root / "ds");
+  const ToolRun ekf =
+      RunTool("estimate --dataset=" + ds.string() + " --mode=ekf --out=" + (root / "ekf").string(),
+              root / "ekf.txt");
+  ASSERT_EQ(ekf.exit_code, 0) << ekf.output;
+  const double ekf_ate = AtePositionRms(root / "ekf" / "metrics.yaml");
+  for (const char* mode : {"window", "batch"}) {
+    SCOPED_TRACE(mode);
+    const fs::path out = root / mode;
+    const ToolRun run =
+        RunTool("estimate --dataset=" + ds.string() + " --mode=" + mode + " --out=" + out.string(),
+                root / (std::string(mode) + ".txt"));
+    ASSERT_EQ(run.exit_code, 0) << run.output;
+    const std::vector<io::StampedPose> poses = io::ReadTum(out / "trajectory.tum");
+    EXPECT_EQ(poses.size(), 2401u);
+    EXPECT_EQ(ReadLines(out / "sigma.csv").size(), poses.size() + 1);
+    EXPECT_LE(AtePositionRms(out / "metrics.yaml"), ekf_ate * 1.05);
+  }
+}
+
 TEST(EstimateCommand, ThesisVariantAndGroundTruthInit) {
   const fs::path root = testing::ScratchDir("thesis");
   const fs::path ds = WriteSmallDataset(root / "ds");
@@ -200,12 +227,14 @@ TEST(EstimateCommand, WrongCommandLinesExit64) {
   const fs::path ds = WriteSmallDataset(root / "ds");
   const fs::path out = root / "out";
   const std::string base = "estimate --dataset=" + ds.string() + " --out=" + out.string();
+  // The smoothers start from the standard filter: the thesis variant is an EKF-only option.
   for (const char* mode : {"window", "batch"}) {
-    const ToolRun run = RunTool(base + " --mode=" + mode, root / "log.txt");
+    const ToolRun run = RunTool(base + " --mode=" + mode + " --variant=thesis", root / "log.txt");
     EXPECT_EQ(run.exit_code, 64) << run.output;
-    EXPECT_NE(run.output.find("not available yet"), std::string::npos) << run.output;
+    EXPECT_NE(run.output.find("applies to --mode ekf only"), std::string::npos) << run.output;
   }
   EXPECT_EQ(RunTool(base + " --mode=kalman", root / "log.txt").exit_code, 64);
+  EXPECT_EQ(RunTool(base + " --static_init=always", root / "log.txt").exit_code, 64);
   EXPECT_EQ(RunTool(base + " --variant=fancy", root / "log.txt").exit_code, 64);
   EXPECT_EQ(RunTool(base + " --init=magic", root / "log.txt").exit_code, 64);
   EXPECT_EQ(RunTool(base + " --gate_probability=1.5", root / "log.txt").exit_code, 64);

@@ -1,0 +1,99 @@
+// dualspec compare: the EKF, the window and the batch smoother on one dataset, their metrics side
+// by side and an HTML report (docs/smoother.md).
+#include <gflags/gflags.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <stdexcept>
+#include <string>
+
+#include "apps/command.h"
+#include "apps/common_flags.h"
+#include "estimation/filter/ekf_runner.h"
+#include "estimation/io/asl_dataset.h"
+#include "estimation/io/atomic_file.h"
+#include "estimation/io/report_script.h"
+#include "estimation/smoother/compare.h"
+
+DEFINE_bool(compare_report, true, "compare: write report.html (needs python3-matplotlib)");
+
+namespace dualspec::app {
+namespace {
+
+namespace fs = std::filesystem;
+
+int Usage(const std::string& problem) {
+  std::cerr << "dualspec compare: " << problem << ". See `dualspec compare --help`.\n";
+  return kExitUsage;
+}
+
+int Run() {
+  if (FLAGS_dataset.empty()) return Usage("--dataset is required (an ASL dataset folder)");
+  if (FLAGS_out.empty()) return Usage("--out is required (the folder to write the results to)");
+  const fs::path out = FLAGS_out;
+  std::error_code ec;
+  if (fs::exists(out, ec) && !fs::is_directory(out, ec))
+    return Usage("--out '" + out.string() + "' exists and is not a folder");
+  fs::path script;
+  if (FLAGS_compare_report) {
+    script = io::FindReportScript("compare_report.py");
+    if (script.empty()) {
+      std::cerr << "dualspec compare: error: scripts/compare_report.py was not found (set "
+                   "DUALSPEC_REPORT_SCRIPT_DIR, or run with --compare_report=false). Nothing was "
+                   "written.\n";
+      return kExitFailure;
+    }
+  }
+
+  const io::AslDataset dataset = io::ReadAslDataset(FLAGS_dataset);  // InputError: exit 2
+  smoother::ComparisonResult result;
+  try {
+    result = smoother::RunComparison(dataset, filter::EkfRunOptions(), smoother::SmootherOptions());
+  } catch (const filter::EkfInputError& e) {
+    std::cerr << "dualspec compare: error: " << FLAGS_dataset << ": " << e.what()
+              << ". Nothing was written.\n";
+    return kExitBadInput;
+  }
+  // Everything formatted (and the report rendered) before the first file is written.
+  const std::string csv = smoother::FormatComparisonCsv(result);
+  const std::string md = smoother::FormatComparisonMarkdown(result);
+  std::string report;
+  if (FLAGS_compare_report) {
+    try {
+      report = io::RenderHtmlReport(smoother::ComparisonReportJson(result, dataset), script,
+                                    io::DefaultPython(), "run with --compare_report=false");
+    } catch (const std::runtime_error& e) {
+      std::cerr << "dualspec compare: error: " << e.what() << "\nNothing was written.\n";
+      return kExitFailure;
+    }
+  }
+  for (const smoother::ModeComparison& m : result.modes)
+    filter::WriteEkfOutputs(out / m.mode, m.run, m.metrics ? &*m.metrics : nullptr);
+  io::WriteFileAtomically(out / "metrics.csv", csv);
+  io::WriteFileAtomically(out / "metrics.md", md);
+  if (FLAGS_compare_report) io::WriteFileAtomically(out / "report.html", report);
+
+  std::printf("%s: ekf, window and batch on %s\n%s", out.string().c_str(), FLAGS_dataset.c_str(),
+              md.c_str());
+  std::printf(
+      "  wrote {ekf,window,batch}/{trajectory.tum,sigma.csv,updates.csv%s}, metrics.csv, "
+      "metrics.md%s\n",
+      result.modes.front().metrics ? ",metrics.yaml" : "",
+      FLAGS_compare_report ? ", report.html" : "");
+  return kExitOk;
+}
+
+}  // namespace
+
+DUALSPEC_REGISTER_COMMAND(
+    compare, "compare", "run ekf, window and batch on a dataset and compare them",
+    "dualspec compare --dataset DS --out OUT [--compare_report=false]\n\n"
+    "Runs the EKF, the sliding-window and the batch smoother over DS and writes each mode's "
+    "outputs to OUT/<mode>/ (as `dualspec estimate`), the metrics table OUT/metrics.csv and "
+    "OUT/metrics.md (ATE, RPE over 1 s and 10 s, NEES, runtime; metrics need ground truth) and "
+    "OUT/report.html (positions against ground truth with the VO rows marked, errors with 3-sigma "
+    "bands; needs python3-matplotlib). See docs/smoother.md.",
+    {"dataset", "out", "compare_report"}, Run);
+
+}  // namespace dualspec::app

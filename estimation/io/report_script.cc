@@ -1,0 +1,111 @@
+#include "estimation/io/report_script.h"
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdlib>
+#include <fstream>
+#include <random>
+#include <sstream>
+#include <stdexcept>
+#include <system_error>
+
+namespace dualspec::io {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string ReadWholeFile(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream contents;
+  contents << in.rdbuf();
+  return contents.str();
+}
+
+/// A fresh folder under the system's temporary directory, removed with this object.
+class TempDir {
+ public:
+  TempDir() {
+    std::random_device device;
+    for (int attempt = 0; attempt < 100; ++attempt) {
+      path_ = fs::temp_directory_path() /
+              ("dualspec_report_" + std::to_string(::getpid()) + "_" + std::to_string(device()));
+      std::error_code error;
+      if (fs::create_directory(path_, error)) return;
+    }
+    throw std::runtime_error("cannot create a temporary folder for the report");
+  }
+  ~TempDir() {
+    std::error_code error;
+    fs::remove_all(path_, error);
+  }
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+  const fs::path& path() const { return path_; }
+
+ private:
+  fs::path path_;
+};
+
+}  // namespace
+
+std::string ShellQuote(const std::string& text) {
+  std::string quoted = "'";
+  for (const char ch : text) quoted += ch == '\'' ? std::string("'\\''") : std::string(1, ch);
+  return quoted + "'";
+}
+
+fs::path FindReportScript(const std::string& name) {
+  if (const char* env = std::getenv("DUALSPEC_REPORT_SCRIPT_DIR")) {
+    const fs::path candidate = fs::path(env) / name;
+    if (fs::is_regular_file(candidate)) return candidate;
+  }
+  std::error_code error;
+  const fs::path exe = fs::read_symlink("/proc/self/exe", error);
+  if (error) return {};
+  // Installed: <prefix>/bin/dualspec -> <prefix>/share/dualspec/<name>.
+  const fs::path installed = exe.parent_path().parent_path() / "share" / "dualspec" / name;
+  if (fs::is_regular_file(installed)) return installed;
+  for (fs::path dir = exe.parent_path(); !dir.empty() && dir != dir.root_path();
+       dir = dir.parent_path()) {
+    if (fs::is_regular_file(dir / "scripts" / name)) return dir / "scripts" / name;
+  }
+  return {};
+}
+
+std::string DefaultPython() {
+  return fs::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
+}
+
+std::string RenderHtmlReport(const std::string& json, const fs::path& script,
+                             const std::string& python, const std::string& skip_hint) {
+  if (script.empty() || !fs::is_regular_file(script)) {
+    throw std::runtime_error("the report script was not found" +
+                             (script.empty() ? std::string() : " at " + script.string()) +
+                             "; set DUALSPEC_REPORT_SCRIPT_DIR, or " + skip_hint);
+  }
+  const TempDir temp;
+  const fs::path data = temp.path() / "report.json";
+  const fs::path html = temp.path() / "report.html";
+  const fs::path log = temp.path() / "report.log";
+  {
+    std::ofstream out(data);
+    out << json;
+    if (!out) throw std::runtime_error("cannot write " + data.string());
+  }
+  const std::string command = ShellQuote(python) + " " + ShellQuote(script.string()) + " --data " +
+                              ShellQuote(data.string()) + " --out " + ShellQuote(html.string()) +
+                              " > " + ShellQuote(log.string()) + " 2>&1";
+  const int status = std::system(command.c_str());
+  if (status != 0 || !fs::is_regular_file(html)) {
+    const bool no_matplotlib = WIFEXITED(status) && WEXITSTATUS(status) == 3;
+    throw std::runtime_error(
+        "the report script failed (" + python + " " + script.string() + "):\n" +
+        ReadWholeFile(log) +
+        (no_matplotlib ? "Install python3-matplotlib (Debian), or " : "To skip the report, ") +
+        skip_hint);
+  }
+  return ReadWholeFile(html);
+}
+
+}  // namespace dualspec::io

@@ -1,0 +1,29 @@
+// HTML reports are drawn by Python scripts (scripts/*.py, matplotlib) that the commands call with
+// a JSON file of the data: one way to find a script, pick the interpreter and run it, for every
+// report (calibration, comparison).
+#pragma once
+
+#include <filesystem>
+#include <string>
+
+namespace dualspec::io {
+
+/// scripts/<name>: $DUALSPEC_REPORT_SCRIPT_DIR/<name>, then <prefix>/share/dualspec/<name> beside
+/// the installed tool, then scripts/<name> in a folder above the running executable (a build
+/// tree inside the source tree). Empty when none exists.
+std::filesystem::path FindReportScript(const std::string& name);
+
+/// /usr/bin/python3 when it exists (Debian's python3-matplotlib lives there, while a pyenv or
+/// venv python3 may come first on the PATH without it), else python3 from the PATH.
+std::string DefaultPython();
+
+/// Runs `python script --data JSON --out HTML` in a fresh temporary folder and returns the page.
+/// Throws std::runtime_error with the script's output when it fails; `skip_hint` (e.g. "run with
+/// --report=false") ends the message. Exit code 3 of a script means matplotlib is missing.
+std::string RenderHtmlReport(const std::string& json, const std::filesystem::path& script,
+                             const std::string& python, const std::string& skip_hint);
+
+/// 'text' quoted for /bin/sh.
+std::string ShellQuote(const std::string& text);
+
+}  // namespace dualspec::io
