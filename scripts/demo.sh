@@ -26,17 +26,26 @@ step "3. Calibrate both cameras and T_C1_C0 from the images (detection, one Cere
 "$tool" calibrate --images "$out/calib_set" --out "$out/calib" --thermal_polarity normal
 "$tool" validate --camchain "$out/calib/camchain.yaml"
 
-step "4. Simulate a TRON-like rendezvous (nominal scenario, seed 1): IMU 200 Hz, visible and thermal VO 1 Hz"
+step "4. Hand-eye: render the rig on a robot flange (20 poses, robot noise 0.02 deg / 0.1 mm) and solve T_E_C0, T_E_C1, T_B_K"
+"$tool" simulate-handeye --out "$out/handeye_set" --seed 1
+"$tool" handeye --set "$out/handeye_set" --camchain "$out/handeye_set/truth/camchain.yaml" --out "$out/handeye"
+
+step "5. Simulate a TRON-like rendezvous (nominal scenario, seed 1): IMU 200 Hz, visible and thermal VO 1 Hz"
 "$tool" simulate --scenario nominal --seed 1 --out "$out/nominal"
 "$tool" validate --dataset "$out/nominal"
 
-step "5. Real-time mode: error-state EKF (IMU as control input, both VO streams), and the thesis' filter beside it"
-"$tool" estimate --dataset "$out/nominal" --mode ekf --out "$out/nominal_ekf"
+step "6. Real-time mode: error-state EKF (IMU as control input, both VO streams), and the thesis' filter beside it"
+"$tool" estimate --dataset "$out/nominal" --mode ekf --static_init auto --out "$out/nominal_ekf"
 "$tool" estimate --dataset "$out/nominal" --mode ekf --variant thesis --out "$out/nominal_ekf_thesis"
 
-step "6. A blinded spectrum: the washout scenario (visible blind at first, thermal fading later)"
+step "7. Post-flight mode: sliding-window and batch Ceres smoothers, then the comparison report (EKF vs window vs batch)"
+"$tool" estimate --dataset "$out/nominal" --mode window --out "$out/nominal_window"
+"$tool" estimate --dataset "$out/nominal" --mode batch --out "$out/nominal_batch"
+"$tool" compare --dataset "$out/nominal" --out "$out/nominal_compare"
+
+step "8. A blinded spectrum: the washout scenario (visible blind at first, thermal fading later)"
 "$tool" simulate --scenario washout --seed 1 --out "$out/washout"
-"$tool" estimate --dataset "$out/washout" --mode ekf --out "$out/washout_ekf"
+"$tool" estimate --dataset "$out/washout" --mode ekf --static_init auto --out "$out/washout_ekf"
 
 step "Done. Outputs:"
 find "$out" -maxdepth 2 -type f \( -name '*.tum' -o -name '*.csv' -o -name '*.yaml' -o -name '*.html' -o -name '*.png' \) \
