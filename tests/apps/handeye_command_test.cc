@@ -21,10 +21,15 @@ using ::dualspec::testing::ToolRun;
 
 constexpr double kDeg = 3.14159265358979323846 / 180.0;
 
-/// One rendered set for the whole suite (rendering dominates the run time).
+/// One rendered set per test process (rendering dominates the run time). The folder is named
+/// after the first test that asks for it: ctest runs the tests as parallel processes, which must
+/// not render into one folder.
 const fs::path& RenderedSet() {
   static const fs::path set = [] {
-    const fs::path dir = fs::path(DUALSPEC_BINARY_DIR) / "test_scratch" / "HandEyeCommand.set";
+    const fs::path dir =
+        fs::path(DUALSPEC_BINARY_DIR) / "test_scratch" /
+        ("HandEyeCommand." +
+         std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) + ".set");
     fs::remove_all(dir);
     fs::create_directories(dir);
     const ToolRun run = RunTool(

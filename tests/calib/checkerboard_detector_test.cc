@@ -141,8 +141,10 @@ RenderedSet Render(const std::string& name, const SetSpec& spec) {
   detection.progress = [](const DetectionProgress&) {};  // quiet
   const auto start = std::chrono::steady_clock::now();
   if (spec.with_visible) {
-    set.dir = std::filesystem::path(DUALSPEC_BINARY_DIR) / "test_scratch" /
-              "checkerboard_detector" / name;
+    // Per test: ctest runs tests as parallel processes that may render the same set.
+    set.dir =
+        std::filesystem::path(DUALSPEC_BINARY_DIR) / "test_scratch" / "checkerboard_detector" /
+        (std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) + "." + name);
     std::filesystem::remove_all(set.dir);
     set.views = WriteSimulatedCalibrationSet(set.sim, set.dir);
     const auto rendered = std::chrono::steady_clock::now();
