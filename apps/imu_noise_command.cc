@@ -1,11 +1,7 @@
 // dualspec imu-noise: the IMU's noise figures from a static log by the Allan deviation
 // (docs/imu-noise.md): OUT/imu_noise.yaml (Kalibr imu.yaml keys), OUT/allan.csv and OUT/allan.png.
 #include <gflags/gflags.h>
-#include <spawn.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
-#include <cerrno>
 #include <climits>
 #include <cmath>
 #include <cstdio>
@@ -22,6 +18,7 @@
 #include "estimation/io/asl_dataset.h"
 #include "estimation/io/csv.h"
 #include "estimation/io/numbers.h"
+#include "estimation/io/report_script.h"
 #include "estimation/io/yaml_util.h"
 #include "estimation/metrics/allan_deviation.h"
 
@@ -29,17 +26,13 @@ DEFINE_string(imu, "",
               "static IMU log: an imu0/data.csv in the EuRoC layout, or a dataset folder holding "
               "one");
 DEFINE_string(plot_script, "",
-              "plot_allan.py to use (default: found beside the tool or in the source tree)");
-
-extern char** environ;
+              "plot_allan.py to use (default: $DUALSPEC_REPORT_SCRIPT_DIR, share/dualspec beside "
+              "the tool, or scripts/ above it)");
 
 namespace dualspec::app {
 namespace {
 
 namespace fs = std::filesystem;
-
-// Exit code of plot_allan.py when matplotlib cannot be imported.
-constexpr int kNoMatplotlib = 3;
 
 const char* const kAxisNames[6] = {"gx", "gy", "gz", "ax", "ay", "az"};
 
@@ -124,102 +117,44 @@ io::CsvWriter FormatAllanCsv(const fs::path& file, const ImuAllanAnalysis& a) {
   return csv;
 }
 
-// plot_allan.py: the flag, $DUALSPEC_SCRIPTS_DIR, an installed copy beside the tool, the source
-// tree above the tool's folder (build trees), or the source tree this file was compiled from.
-fs::path FindPlotScript() {
-  if (!FLAGS_plot_script.empty()) return FLAGS_plot_script;
-  std::vector<fs::path> candidates;
-  if (const char* dir = std::getenv("DUALSPEC_SCRIPTS_DIR")) candidates.push_back(fs::path(dir));
-  std::error_code ec;
-  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
-  if (!ec) {
-    candidates.push_back(exe.parent_path().parent_path() / "share" / "dualspec");
-    for (fs::path dir = exe.parent_path(); !dir.empty() && dir != dir.root_path();
-         dir = dir.parent_path())
-      candidates.push_back(dir / "scripts");
-  }
-  candidates.push_back(fs::path(__FILE__).parent_path().parent_path() / "scripts");
-  for (const fs::path& dir : candidates) {
-    const fs::path script = dir / "plot_allan.py";
-    if (fs::is_regular_file(script, ec)) return script;
-  }
-  return {};
-}
-
 std::string Arg(double value) { return io::FormatDouble(value); }
 
-// Runs `python` on args (args[0] is replaced); the exit status, or -1 with `error` set when it
-// cannot be started.
-int RunPython(const std::string& python, std::vector<std::string> args, int* error) {
-  args[0] = python;
-  std::vector<char*> argv;
-  for (std::string& s : args) argv.push_back(s.data());
-  argv.push_back(nullptr);
-  std::cout.flush();
-  pid_t pid = 0;
-  *error = posix_spawnp(&pid, python.c_str(), nullptr, nullptr, argv.data(), environ);
-  if (*error != 0) return -1;
-  int status = 0;
-  while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {
-  }
-  return WIFEXITED(status) ? WEXITSTATUS(status)
-                           : 128 + (WIFSIGNALED(status) ? WTERMSIG(status) : 0);
-}
-
 // Runs plot_allan.py into a temporary file and renames it onto `png`; says why when it cannot
-// (no python3, no matplotlib, no script), without failing the command. Interpreters tried in
-// order: $DUALSPEC_PYTHON, python3 on the PATH, /usr/bin/python3 (Debian's python3-matplotlib
-// lives there, while a pyenv or venv python3 may come first on the PATH without it).
+// (no python3, no matplotlib, no script), without failing the command: the numbers are the result.
 void Plot(const fs::path& csv, const fs::path& png, const ImuAllanAnalysis& a) {
-  const fs::path script = FindPlotScript();
+  const fs::path script = FLAGS_plot_script.empty() ? io::FindReportScript("plot_allan.py")
+                                                    : fs::path(FLAGS_plot_script);
   if (script.empty()) {
     std::cout << "  plot skipped: plot_allan.py not found (give --plot_script)\n";
     return;
   }
   const fs::path partial = png.parent_path() / "allan.partial.png";
   const AllanNoiseFit gyro = MeanFit(a, 0), accel = MeanFit(a, 3);
-  const std::vector<std::string> args = {"",
-                                         script.string(),
-                                         "--csv",
-                                         csv.string(),
-                                         "--out",
-                                         partial.string(),
-                                         "--gyro",
-                                         Arg(gyro.white_noise_density),
-                                         Arg(gyro.random_walk),
-                                         Arg(gyro.bias_instability),
-                                         "--accel",
-                                         Arg(accel.white_noise_density),
-                                         Arg(accel.random_walk),
-                                         Arg(accel.bias_instability),
-                                         "--quiet-if-no-matplotlib"};
-  std::vector<std::string> pythons;
-  if (const char* env = std::getenv("DUALSPEC_PYTHON")) pythons.push_back(env);
-  pythons.push_back("python3");
-  pythons.push_back("/usr/bin/python3");
-  std::string why = "cannot run python3; install python3 and python3-matplotlib";
+  const std::string python = io::DefaultPython();
+  std::cout.flush();
+  const io::ScriptRun run = io::RunPythonScript(
+      python, script,
+      {"--csv", csv.string(), "--out", partial.string(), "--gyro", Arg(gyro.white_noise_density),
+       Arg(gyro.random_walk), Arg(gyro.bias_instability), "--accel", Arg(accel.white_noise_density),
+       Arg(accel.random_walk), Arg(accel.bias_instability)});
   std::error_code ec;
-  for (const std::string& python : pythons) {
-    int error = 0;
-    const int status = RunPython(python, args, &error);
-    if (status == 0 && fs::exists(partial, ec)) {
-      fs::rename(partial, png, ec);
-      if (!ec) {
-        std::cout << "  " << png.string() << "\n";
-        return;
-      }
-      why = "cannot rename " + partial.string() + ": " + ec.message();
-      break;
+  std::string why;
+  if (run.exit_code == 0 && fs::exists(partial, ec)) {
+    fs::rename(partial, png, ec);
+    if (!ec) {
+      std::cout << "  " << png.string() << "\n";
+      return;
     }
-    fs::remove(partial, ec);
-    if (status == kNoMatplotlib) {
-      why = "matplotlib is not installed (apt-get install python3-matplotlib)";
-      continue;  // another interpreter may have it
-    }
-    if (status < 0) continue;  // this interpreter is absent
-    why = script.string() + " failed (exit " + std::to_string(status) + ")";
-    break;
+    why = "cannot rename " + partial.string() + ": " + ec.message();
+  } else if (run.exit_code == io::kScriptNoMatplotlib) {
+    why = "matplotlib is not installed for " + python +
+          " (apt-get install python3-matplotlib, or set DUALSPEC_PYTHON)";
+  } else if (run.exit_code == 127) {
+    why = "cannot run " + python + "; install python3 and python3-matplotlib";
+  } else {
+    why = script.string() + " failed (exit " + std::to_string(run.exit_code) + "): " + run.output;
   }
+  fs::remove(partial, ec);
   std::cout << "  plot skipped: " << why << "; the numbers are written\n";
 }
 

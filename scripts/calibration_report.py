@@ -12,37 +12,20 @@ images marked, the coverage heat map and the projection-uncertainty map; then th
 results and images. Plots are PNGs drawn by matplotlib and embedded as base64, so the page opens
 offline. Exit codes: 0 written, 2 bad input, 3 matplotlib missing.
 """
-import argparse
-import base64
 import html
-import io
-import json
 import math
 import sys
 
-BAD_INPUT = 2
-NO_MATPLOTLIB = 3
+import report_common
 
-try:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-except ImportError as error:  # Debian: apt-get install python3-matplotlib
-    print(f"calibration_report.py: {error}; install python3-matplotlib", file=sys.stderr)
-    sys.exit(NO_MATPLOTLIB)
+plt = report_common.import_pyplot("calibration_report.py")
+import numpy as np  # noqa: E402  (after matplotlib, which brings it)
 
 COLOURS = {"used": "#1f77b4", "rejected": "#d62728", "inlier": "#1f77b4", "outlier": "#d62728"}
 
 
 def png(fig):
-    """The figure as an <img> tag with an embedded PNG."""
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=90, bbox_inches="tight")
-    plt.close(fig)
-    data = base64.b64encode(buffer.getvalue()).decode("ascii")
-    return f'<img class="plot" alt="plot" src="data:image/png;base64,{data}">'
+    return report_common.embedded_png(fig, dpi=90)
 
 
 def grid(entry):
@@ -260,22 +243,6 @@ def build_html(data):
     return "\n".join(parts)
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--data", required=True, help="report.json from dualspec calibrate")
-    parser.add_argument("--out", required=True, help="the HTML file to write")
-    args = parser.parse_args()
-    try:
-        with open(args.data, encoding="utf-8") as f:
-            data = json.load(f)
-        page = build_html(data)
-    except (OSError, ValueError, KeyError, TypeError) as error:
-        print(f"calibration_report.py: {args.data}: {error}", file=sys.stderr)
-        return BAD_INPUT
-    with open(args.out, "w", encoding="utf-8") as f:
-        f.write(page)
-    return 0
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(report_common.report_main("calibration_report.py", __doc__.splitlines()[0],
+                                       build_html))

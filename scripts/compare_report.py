@@ -13,25 +13,13 @@ with the VO rows of each stream marked (as in the thesis' figures), then per axi
 every mode against time with its 3-sigma band. Plots are PNGs drawn by matplotlib and embedded as
 base64, so the page opens offline. Exit codes: 0 written, 2 bad input, 3 matplotlib missing.
 """
-import argparse
-import base64
 import html
-import io
-import json
 import sys
 
-BAD_INPUT = 2
-NO_MATPLOTLIB = 3
+import report_common
 
-try:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-except ImportError as error:  # Debian: apt-get install python3-matplotlib
-    print(f"compare_report.py: {error}; install python3-matplotlib", file=sys.stderr)
-    sys.exit(NO_MATPLOTLIB)
+plt = report_common.import_pyplot("compare_report.py")
+import numpy as np  # noqa: E402  (after matplotlib, which brings it)
 
 COLOURS = {"ekf": "#d62728", "window": "#ff7f0e", "batch": "#1f77b4", "truth": "#000000"}
 STREAMS = [("vo0 (visible)", "#2ca02c"), ("vo1 (thermal)", "#9467bd")]
@@ -39,12 +27,7 @@ AXES = "xyz"
 
 
 def png(fig):
-    """The figure as an <img> tag with an embedded PNG."""
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=80, bbox_inches="tight")
-    plt.close(fig)
-    data = base64.b64encode(buffer.getvalue()).decode("ascii")
-    return f'<img class="plot" alt="plot" src="data:image/png;base64,{data}">'
+    return report_common.embedded_png(fig, dpi=80)
 
 
 def array(rows):
@@ -119,24 +102,12 @@ def table(rows):
     return f'<table id="metrics">{head}{body}</table>'
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", required=True)
-    parser.add_argument("--out", required=True)
-    args = parser.parse_args()
-    try:
-        with open(args.data, encoding="utf-8") as f:
-            data = json.load(f)
-        modes = data["modes"]
-        has_truth = bool(data["has_ground_truth"])
-        rows = data["rows"]
-    except (OSError, ValueError, KeyError) as error:
-        print(f"compare_report.py: {args.data}: {error}", file=sys.stderr)
-        return BAD_INPUT
+def build_html(data):
+    modes = data["modes"]
+    has_truth = bool(data["has_ground_truth"])
+    rows = data["rows"]
     if not modes:
-        print(f"compare_report.py: {args.data}: no mode to plot", file=sys.stderr)
-        return BAD_INPUT
-
+        raise ValueError("no mode to plot")
     parts = ["<!DOCTYPE html><html><head><meta charset=\"utf-8\">",
              "<title>dualspec compare</title><style>",
              "body{font-family:sans-serif;margin:20px;max-width:1000px}",
@@ -155,10 +126,8 @@ def main():
         for axis in range(3):
             parts.append(error_plot(modes, axis))
     parts.append("</body></html>\n")
-    with open(args.out, "w", encoding="utf-8") as f:
-        f.write("".join(parts))
-    return 0
+    return "".join(parts)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(report_common.report_main("compare_report.py", __doc__.splitlines()[0], build_html))

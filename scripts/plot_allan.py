@@ -14,8 +14,7 @@ import argparse
 import math
 import sys
 
-NO_MATPLOTLIB = 3
-BAD_INPUT = 2
+from report_common import BAD_INPUT, import_pyplot
 
 
 def read_table(path):
@@ -73,16 +72,7 @@ def main():
                         help="exit 3 without a message when matplotlib is missing (the caller "
                         "tries another interpreter and reports)")
     args = parser.parse_args()
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")  # no display needed
-        import matplotlib.pyplot as plt
-    except ImportError as error:
-        if not args.quiet_if_no_matplotlib:
-            print(f"plot_allan.py: matplotlib is not available ({error}); "
-                  "install python3-matplotlib", file=sys.stderr)
-        return NO_MATPLOTLIB
+    plt = import_pyplot("plot_allan.py", quiet=args.quiet_if_no_matplotlib)
     try:
         rows = read_table(args.csv)
     except (OSError, ValueError) as error:

@@ -28,12 +28,45 @@ inline std::filesystem::path SharedDataDir() {
 /// A fresh, empty directory under the build tree for a test's files.
 inline std::filesystem::path ScratchDir(const std::string& name) {
   const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-  std::filesystem::path dir = std::filesystem::path(DUALSPEC_BINARY_DIR) / "test_scratch" /
-                              (std::string(info->test_suite_name()) + "." + info->name() + "." +
-                               name);
+  std::filesystem::path dir =
+      std::filesystem::path(DUALSPEC_BINARY_DIR) / "test_scratch" /
+      (std::string(info->test_suite_name()) + "." + info->name() + "." + name);
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
   return dir;
+}
+
+/// The whole file as bytes; empty when it cannot be read.
+inline std::string ReadText(const std::filesystem::path& file) {
+  std::ifstream in(file, std::ios::binary);
+  std::ostringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+/// Non-overlapping-start occurrences of `what` in `text`.
+inline int CountOf(const std::string& text, const std::string& what) {
+  int n = 0;
+  for (size_t at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) ++n;
+  return n;
+}
+
+/// Debian's chromium; report tests skip when it is absent.
+inline constexpr const char* kChromium = "/usr/bin/chromium";
+
+/// Runs headless Chromium with `arguments` (e.g. "--dump-dom file://..."), its own profile in
+/// `scratch`, stdout to `stdout_file`, stderr appended to scratch/chromium.log, under a 3 min
+/// time limit; returns the shell's exit status (0 on success).
+inline int RunHeadlessChromium(const std::filesystem::path& scratch, const std::string& arguments,
+                               const std::filesystem::path& stdout_file) {
+  const std::string command =
+      "timeout 180 " + std::string(kChromium) +
+      " --headless --no-sandbox --disable-gpu --disable-background-networking"
+      " --disable-component-update --disable-sync --no-first-run --disable-extensions"
+      " --user-data-dir='" +
+      (scratch / "profile").string() + "' " + arguments + " > '" + stdout_file.string() +
+      "' 2>> '" + (scratch / "chromium.log").string() + "'";
+  return std::system(command.c_str());
 }
 
 /// What one run of the built dualspec tool did.
@@ -49,18 +82,14 @@ inline ToolRun RunTool(const std::string& args, const std::filesystem::path& log
   const int status = std::system(command.c_str());
   ToolRun run;
   run.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  std::ifstream in(log);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  run.output = ss.str();
+  run.output = ReadText(log);
   return run;
 }
 
 }  // namespace dualspec::testing
 
 /// Skips the test when ../shared/data/<sub> is not there.
-#define DUALSPEC_REQUIRE_SHARED_DATA(sub)                                          \
-  const std::filesystem::path shared_data_dir = ::dualspec::testing::SharedDataDir() / (sub); \
-  if (::dualspec::testing::SharedDataDir().empty() ||                             \
-      !std::filesystem::exists(shared_data_dir))                                  \
+#define DUALSPEC_REQUIRE_SHARED_DATA(sub)                                                        \
+  const std::filesystem::path shared_data_dir = ::dualspec::testing::SharedDataDir() / (sub);    \
+  if (::dualspec::testing::SharedDataDir().empty() || !std::filesystem::exists(shared_data_dir)) \
   GTEST_SKIP() << "shared data " << (sub) << " not present"

@@ -490,7 +490,10 @@ CornerModelFit FitOnce(const Problem& problem, const CornerWindow& window,
     fit.failure = "corner left the window";
   } else if (fit.blur_sigma > std::max(window.half_width1, window.half_width2)) {
     fit.failure = "blur wider than the window";
-  } else if (std::abs((*x)[kContrast]) < 3.0 * std::sqrt(s2)) {
+  } else if (!(std::abs((*x)[kContrast]) >
+               std::max(3.0 * std::sqrt(s2), 1e-9 * std::max(1.0, std::abs((*x)[kLevel]))))) {
+    // The floor keeps a noiseless uniform patch (s2 = 0, contrast 0) from passing.
+
     fit.failure = "no contrast";
   } else {
     fit.ok = true;

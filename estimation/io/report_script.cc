@@ -74,7 +74,22 @@ fs::path FindReportScript(const std::string& name) {
 }
 
 std::string DefaultPython() {
+  if (const char* env = std::getenv("DUALSPEC_PYTHON"); env != nullptr && *env != '\0') return env;
   return fs::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
+}
+
+ScriptRun RunPythonScript(const std::string& python, const fs::path& script,
+                          const std::vector<std::string>& arguments) {
+  const TempDir temp;
+  const fs::path log = temp.path() / "script.log";
+  std::string command = ShellQuote(python) + " " + ShellQuote(script.string());
+  for (const std::string& argument : arguments) command += " " + ShellQuote(argument);
+  command += " > " + ShellQuote(log.string()) + " 2>&1";
+  const int status = std::system(command.c_str());
+  ScriptRun run;
+  run.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  run.output = ReadWholeFile(log);
+  return run;
 }
 
 std::string RenderHtmlReport(const std::string& json, const fs::path& script,
@@ -87,22 +102,18 @@ std::string RenderHtmlReport(const std::string& json, const fs::path& script,
   const TempDir temp;
   const fs::path data = temp.path() / "report.json";
   const fs::path html = temp.path() / "report.html";
-  const fs::path log = temp.path() / "report.log";
   {
     std::ofstream out(data);
     out << json;
     if (!out) throw std::runtime_error("cannot write " + data.string());
   }
-  const std::string command = ShellQuote(python) + " " + ShellQuote(script.string()) + " --data " +
-                              ShellQuote(data.string()) + " --out " + ShellQuote(html.string()) +
-                              " > " + ShellQuote(log.string()) + " 2>&1";
-  const int status = std::system(command.c_str());
-  if (status != 0 || !fs::is_regular_file(html)) {
-    const bool no_matplotlib = WIFEXITED(status) && WEXITSTATUS(status) == 3;
+  const ScriptRun run =
+      RunPythonScript(python, script, {"--data", data.string(), "--out", html.string()});
+  if (run.exit_code != 0 || !fs::is_regular_file(html)) {
     throw std::runtime_error(
-        "the report script failed (" + python + " " + script.string() + "):\n" +
-        ReadWholeFile(log) +
-        (no_matplotlib ? "Install python3-matplotlib (Debian), or " : "To skip the report, ") +
+        "the report script failed (" + python + " " + script.string() + "):\n" + run.output +
+        (run.exit_code == kScriptNoMatplotlib ? "Install python3-matplotlib (Debian), or "
+                                              : "To skip the report, ") +
         skip_hint);
   }
   return ReadWholeFile(html);

@@ -1,10 +1,11 @@
-// HTML reports are drawn by Python scripts (scripts/*.py, matplotlib) that the commands call with
-// a JSON file of the data: one way to find a script, pick the interpreter and run it, for every
-// report (calibration, comparison).
+// Reports and plots are drawn by Python scripts (scripts/*.py, matplotlib) that the commands call:
+// one way to find a script, pick the interpreter and run it, for every report (calibration,
+// comparison, Allan deviation).
 #pragma once
 
 #include <filesystem>
 #include <string>
+#include <vector>
 
 namespace dualspec::io {
 
@@ -13,9 +14,22 @@ namespace dualspec::io {
 /// tree inside the source tree). Empty when none exists.
 std::filesystem::path FindReportScript(const std::string& name);
 
-/// /usr/bin/python3 when it exists (Debian's python3-matplotlib lives there, while a pyenv or
-/// venv python3 may come first on the PATH without it), else python3 from the PATH.
+/// $DUALSPEC_PYTHON when set; else /usr/bin/python3 when it exists (Debian's python3-matplotlib
+/// lives there, while a pyenv or venv python3 may come first on the PATH without it); else
+/// python3 from the PATH.
 std::string DefaultPython();
+
+/// Exit code of the scripts when matplotlib cannot be imported (scripts/report_common.py).
+inline constexpr int kScriptNoMatplotlib = 3;
+
+struct ScriptRun {
+  int exit_code = -1;  ///< the script's; 127 when the interpreter cannot be run; -1 killed
+  std::string output;  ///< its stdout and stderr
+};
+
+/// Runs `python script arguments...` (each argument passed as one word) and waits for it.
+ScriptRun RunPythonScript(const std::string& python, const std::filesystem::path& script,
+                          const std::vector<std::string>& arguments);
 
 /// Runs `python script --data JSON --out HTML` in a fresh temporary folder and returns the page.
 /// Throws std::runtime_error with the script's output when it fails; `skip_hint` (e.g. "run with

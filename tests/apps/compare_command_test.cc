@@ -19,20 +19,10 @@ namespace fs = std::filesystem;
 using testing::RunTool;
 using testing::ScratchDir;
 
-const char* const kChromium = "/usr/bin/chromium";
-
-std::string ReadAll(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-int CountOf(const std::string& text, const std::string& what) {
-  int n = 0;
-  for (size_t at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) ++n;
-  return n;
-}
+using testing::CountOf;
+using testing::kChromium;
+using testing::ReadText;
+using testing::RunHeadlessChromium;
 
 // A short nominal run (30 s) keeps the three modes quick.
 fs::path MakeDataset(const fs::path& scratch) {
@@ -57,8 +47,8 @@ TEST(EstimateCommand, BatchAndWindowWriteTheEkfOutputs) {
     for (const char* f : {"trajectory.tum", "sigma.csv", "updates.csv", "metrics.yaml"})
       EXPECT_TRUE(fs::is_regular_file(out / f)) << mode << " " << f;
     // sigma.csv has the 15 columns and a line per trajectory pose.
-    const std::string sigma = ReadAll(out / "sigma.csv");
-    const std::string tum = ReadAll(out / "trajectory.tum");
+    const std::string sigma = ReadText(out / "sigma.csv");
+    const std::string tum = ReadText(out / "trajectory.tum");
     EXPECT_EQ(CountOf(sigma, "\n"), CountOf(tum, "\n"));
     EXPECT_EQ(CountOf(sigma.substr(0, sigma.find('\n')), ","), 15);
   }
@@ -95,41 +85,32 @@ TEST(CompareCommand, WritesTablesAndAReportThatChromiumRenders) {
   for (const char* mode : {"ekf", "window", "batch"})
     for (const char* f : {"trajectory.tum", "sigma.csv", "metrics.yaml"})
       EXPECT_TRUE(fs::is_regular_file(out / mode / f)) << mode << "/" << f;
-  const std::string csv = ReadAll(out / "metrics.csv");
+  const std::string csv = ReadText(out / "metrics.csv");
   EXPECT_EQ(CountOf(csv, "\n"), 4) << csv;
   EXPECT_NE(csv.find("\nbatch,"), std::string::npos);
   EXPECT_EQ(csv.find("nan"), std::string::npos) << csv;  // ground truth: every figure present
-  EXPECT_NE(ReadAll(out / "metrics.md").find("| window |"), std::string::npos);
+  EXPECT_NE(ReadText(out / "metrics.md").find("| window |"), std::string::npos);
 
   const fs::path report = out / "report.html";
-  const std::string html = ReadAll(report);
+  const std::string html = ReadText(report);
   EXPECT_EQ(CountOf(html, "src=\"http"), 0);  // self-contained
   EXPECT_EQ(CountOf(html, "href=\"http"), 0);
   if (!fs::exists(kChromium)) GTEST_SKIP() << "chromium not installed";
-  const std::string chromium =
-      "timeout 180 " + std::string(kChromium) +
-      " --headless --no-sandbox --disable-gpu --disable-background-networking"
-      " --disable-component-update --disable-sync --no-first-run --disable-extensions"
-      " --user-data-dir=" +
-      (scratch / "profile").string() + " ";
   const std::string url = "file://" + fs::absolute(report).string();
-  ASSERT_EQ(std::system((chromium + "--dump-dom " + url + " > " + (scratch / "dom.html").string() +
-                         " 2> " + (scratch / "chromium.log").string())
-                            .c_str()),
-            0)
-      << ReadAll(scratch / "chromium.log");
-  const std::string dom = ReadAll(scratch / "dom.html");
+  ASSERT_EQ(RunHeadlessChromium(scratch, "--dump-dom " + url, scratch / "dom.html"), 0)
+      << ReadText(scratch / "chromium.log");
+  const std::string dom = ReadText(scratch / "dom.html");
   EXPECT_NE(dom.find("id=\"metrics\""), std::string::npos);
   EXPECT_EQ(CountOf(dom, "<tr class=\"mode\">"), 3);
   // Three position plots and three error plots.
   EXPECT_EQ(CountOf(dom, "class=\"plot\""), 6);
   EXPECT_EQ(CountOf(dom, "data:image/png;base64,"), 6);
   const fs::path shot = scratch / "report.png";
-  ASSERT_EQ(std::system((chromium + "--window-size=1100,2600 --screenshot=" + shot.string() + " " +
-                         url + " > /dev/null 2>> " + (scratch / "chromium.log").string())
-                            .c_str()),
+  ASSERT_EQ(RunHeadlessChromium(scratch,
+                                "--window-size=1100,2600 --screenshot=" + shot.string() + " " + url,
+                                "/dev/null"),
             0)
-      << ReadAll(scratch / "chromium.log");
+      << ReadText(scratch / "chromium.log");
   // A blank page compresses to a few kB; the table and six plots do not.
   ASSERT_TRUE(fs::is_regular_file(shot)) << "no screenshot";
   EXPECT_GT(fs::file_size(shot), 100000u);

@@ -18,15 +18,9 @@ namespace {
 
 namespace fs = std::filesystem;
 
+using ::dualspec::testing::ReadText;
 using ::dualspec::testing::RunTool;
 using ::dualspec::testing::ToolRun;
-
-std::string ReadFile(const fs::path& file) {
-  std::ifstream in(file, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
 
 TEST(SimulateCalibCommandTest, WritesASetWithTruth) {
   const fs::path dir = testing::ScratchDir("set");
@@ -70,9 +64,9 @@ TEST(SimulateCalibCommandTest, WritesASetWithTruth) {
                     dir / "again.log")
                 .exit_code,
             0);
-  EXPECT_EQ(ReadFile(out / "thermal" / "view_0002.png"),
-            ReadFile(again / "thermal" / "view_0002.png"));
-  EXPECT_EQ(ReadFile(out / "truth" / "corners.csv"), ReadFile(again / "truth" / "corners.csv"));
+  EXPECT_EQ(ReadText(out / "thermal" / "view_0002.png"),
+            ReadText(again / "thermal" / "view_0002.png"));
+  EXPECT_EQ(ReadText(out / "truth" / "corners.csv"), ReadText(again / "truth" / "corners.csv"));
 }
 
 TEST(SimulateCalibCommandTest, BadFlagsWriteNothing) {

@@ -19,15 +19,9 @@ namespace {
 
 namespace fs = std::filesystem;
 
+using ::dualspec::testing::ReadText;
 using ::dualspec::testing::RunTool;
 using ::dualspec::testing::ToolRun;
-
-std::string ReadFile(const fs::path& file) {
-  std::ifstream in(file, std::ios::binary);
-  std::stringstream ss;
-  ss << in.rdbuf();
-  return ss.str();
-}
 
 bool Contains(const std::string& text, const std::string& part) {
   return text.find(part) != std::string::npos;
@@ -76,12 +70,12 @@ TEST(SimulateCommandTest, DeterministicPerSeed) {
   }
   for (const char* file : {"imu0/data.csv", "vo0/data.csv", "vo1/data.csv", "sensors.yaml",
                            "state_groundtruth_estimate0/data.csv", "sim_truth/vo1.csv"}) {
-    const std::string a = ReadFile(dir / "a" / file);
+    const std::string a = ReadText(dir / "a" / file);
     ASSERT_FALSE(a.empty()) << file;
-    EXPECT_EQ(a, ReadFile(dir / "b" / file)) << file;
+    EXPECT_EQ(a, ReadText(dir / "b" / file)) << file;
   }
-  EXPECT_NE(ReadFile(dir / "a" / "imu0/data.csv"), ReadFile(dir / "c" / "imu0/data.csv"));
-  EXPECT_NE(ReadFile(dir / "a" / "vo0/data.csv"), ReadFile(dir / "c" / "vo0/data.csv"));
+  EXPECT_NE(ReadText(dir / "a" / "imu0/data.csv"), ReadText(dir / "c" / "imu0/data.csv"));
+  EXPECT_NE(ReadText(dir / "a" / "vo0/data.csv"), ReadText(dir / "c" / "vo0/data.csv"));
 }
 
 TEST(SimulateCommandTest, StaticWithDuration) {
@@ -132,7 +126,7 @@ TEST(SimulateCommandTest, BadFlagsExitNonZeroAndWriteNothing) {
   { std::ofstream(dir / "file") << "keep"; }
   const ToolRun run = RunTool("simulate --out='" + (dir / "file").string() + "'", dir / "log_file");
   EXPECT_EQ(run.exit_code, 64) << run.output;
-  EXPECT_EQ(ReadFile(dir / "file"), "keep");
+  EXPECT_EQ(ReadText(dir / "file"), "keep");
 }
 
 TEST(SimulateCommandTest, HelpListsTheFlags) {

@@ -275,10 +275,7 @@ int WriteOpenCvCornersForMrcal(const fs::path& image_dir, const CheckerboardSpec
 
 // The 'intrinsics' list of a .cameramodel file (a Python literal).
 std::vector<double> ReadMrcalIntrinsics(const fs::path& cameramodel) {
-  std::ifstream in(cameramodel);
-  std::stringstream text;
-  text << in.rdbuf();
-  const std::string s = text.str();
+  const std::string s = ::dualspec::testing::ReadText(cameramodel);
   const size_t key = s.find("'intrinsics':");
   if (key == std::string::npos) return {};
   const size_t open = s.find('[', key), close = s.find(']', key);

@@ -3,11 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <cstdlib>
-#include <fstream>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
-#include <sstream>
 
 #include "calib/dualspec/outputs.h"
 #include "calib/dualspec/problem.h"
@@ -17,34 +15,10 @@
 namespace dualspec::calib {
 namespace {
 
-const char* const kChromium = "/usr/bin/chromium";
-
-std::string ReadAll(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-int CountOf(const std::string& text, const std::string& what) {
-  int n = 0;
-  for (size_t at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) ++n;
-  return n;
-}
-
-/// Runs headless Chromium with its own profile folder, offline (no network services), with a
-/// time limit; returns the exit status.
-int RunChromium(const std::filesystem::path& scratch, const std::string& arguments,
-                const std::filesystem::path& stdout_file) {
-  const std::string command =
-      "timeout 180 " + std::string(kChromium) +
-      " --headless --no-sandbox --disable-gpu --disable-background-networking"
-      " --disable-component-update --disable-sync --no-first-run --disable-extensions"
-      " --user-data-dir=" +
-      (scratch / "profile").string() + " " + arguments + " > " + stdout_file.string() + " 2> " +
-      (scratch / "chromium.log").string();
-  return std::system(command.c_str());
-}
+using ::dualspec::testing::CountOf;
+using ::dualspec::testing::kChromium;
+using ::dualspec::testing::ReadText;
+using ::dualspec::testing::RunHeadlessChromium;
 
 TEST(ReportRenderTest, ChromiumRendersTablesAndPlots) {
   if (!std::filesystem::exists(kChromium)) GTEST_SKIP() << "chromium not installed";
@@ -67,15 +41,15 @@ TEST(ReportRenderTest, ChromiumRendersTablesAndPlots) {
   WriteCalibrationOutputs(result, out, options);
   const std::filesystem::path report = out / "report.html";
   ASSERT_TRUE(std::filesystem::is_regular_file(report));
-  const std::string html = ReadAll(report);
+  const std::string html = ReadText(report);
   // Self-contained: no external resource.
   EXPECT_EQ(CountOf(html, "src=\"http"), 0);
   EXPECT_EQ(CountOf(html, "href=\"http"), 0);
 
   const std::string url = "file://" + std::filesystem::absolute(report).string();
-  ASSERT_EQ(RunChromium(scratch, "--dump-dom " + url, scratch / "dom.html"), 0)
-      << ReadAll(scratch / "chromium.log");
-  const std::string dom = ReadAll(scratch / "dom.html");
+  ASSERT_EQ(RunHeadlessChromium(scratch, "--dump-dom " + url, scratch / "dom.html"), 0)
+      << ReadText(scratch / "chromium.log");
+  const std::string dom = ReadText(scratch / "dom.html");
   EXPECT_NE(dom.find("id=\"results-visible\""), std::string::npos);
   EXPECT_NE(dom.find("id=\"results-thermal\""), std::string::npos);
   EXPECT_NE(dom.find("id=\"extrinsic\""), std::string::npos);
@@ -90,11 +64,11 @@ TEST(ReportRenderTest, ChromiumRendersTablesAndPlots) {
   EXPECT_EQ(image_rows, static_cast<int>(set.observations.size()));
 
   const std::filesystem::path shot = scratch / "report.png";
-  ASSERT_EQ(
-      RunChromium(scratch, "--window-size=1280,2400 --screenshot=" + shot.string() + " " + url,
-                  scratch / "shot.log"),
-      0)
-      << ReadAll(scratch / "chromium.log");
+  ASSERT_EQ(RunHeadlessChromium(scratch,
+                                "--window-size=1280,2400 --screenshot=" + shot.string() + " " + url,
+                                scratch / "shot.log"),
+            0)
+      << ReadText(scratch / "chromium.log");
   const cv::Mat image = cv::imread(shot.string(), cv::IMREAD_GRAYSCALE);
   ASSERT_FALSE(image.empty()) << "no screenshot";
   EXPECT_EQ(image.cols, 1280);

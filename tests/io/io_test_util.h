@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "estimation/io/error.h"
+#include "test_support.h"
 
 namespace dualspec::io::testing {
 
@@ -20,12 +21,7 @@ inline void WriteText(const std::filesystem::path& file, const std::string& text
   ASSERT_TRUE(out.good()) << file;
 }
 
-inline std::string ReadText(const std::filesystem::path& file) {
-  std::ifstream in(file, std::ios::binary);
-  std::ostringstream text;
-  text << in.rdbuf();
-  return text.str();
-}
+using ::dualspec::testing::ReadText;
 
 inline std::string FirstLine(const std::filesystem::path& file) {
   std::ifstream in(file);
