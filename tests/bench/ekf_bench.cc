@@ -13,12 +13,7 @@
 namespace dualspec::filter {
 namespace {
 
-PreintegrationParams ImuParams(const io::SensorsConfig& s) {
-  PreintegrationParams p;
-  p.noise = s.imu;
-  p.gravity_T = s.gravity_T;
-  return p;
-}
+using testing::ImuParams;
 
 const io::AslDataset& SmallDataset() {
   static const io::AslDataset ds = [] {

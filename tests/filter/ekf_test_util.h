@@ -13,13 +13,37 @@
 #include <utility>
 #include <vector>
 
+#include "estimation/filter/filter_types.h"
 #include "estimation/io/asl_dataset.h"
 #include "estimation/models/geometry/se3.h"
 #include "estimation/models/geometry/so3.h"
+#include "estimation/models/imu/preintegration.h"
 #include "estimation/sim/imu_synthesis.h"
 #include "estimation/sim/smooth_trajectory.h"
 
 namespace dualspec::testing {
+
+inline constexpr int64_t kSecond = 1000000000;
+
+/// The filters' IMU parameters from a sensors.yaml.
+inline PreintegrationParams ImuParams(const io::SensorsConfig& s) {
+  PreintegrationParams p;
+  p.noise = s.imu;
+  p.gravity_T = s.gravity_T;
+  return p;
+}
+
+/// The ground truth as a filter state, biases included (a 9-state filter ignores them).
+inline filter::NavState TruthState(const io::GroundTruthState& g) {
+  filter::NavState x;
+  x.t_ns = g.t_ns;
+  x.R_T_I = g.T_T_I.R();
+  x.p_T_I = g.T_T_I.translation();
+  x.v_T_I = g.v_T_I;
+  x.bias.b_g = g.b_g;
+  x.bias.b_a = g.b_a;
+  return x;
+}
 
 /// The rig of data/demo/sensors.yaml: cameras along +x of I, thermal 1 degree off the visible.
 inline io::SensorsConfig TestSensors() {

@@ -23,29 +23,12 @@
 namespace dualspec::filter {
 namespace {
 
+using testing::ImuParams;
+using testing::kSecond;
 using testing::MakeSyntheticData;
 using testing::SyntheticConfig;
 using testing::TestSensors;
-
-constexpr int64_t kSecond = 1000000000;
-
-PreintegrationParams ImuParams(const io::SensorsConfig& s) {
-  PreintegrationParams p;
-  p.noise = s.imu;
-  p.gravity_T = s.gravity_T;
-  return p;
-}
-
-NavState TruthState(const io::GroundTruthState& g) {
-  NavState x;
-  x.t_ns = g.t_ns;
-  x.R_T_I = g.T_T_I.R();
-  x.p_T_I = g.T_T_I.translation();
-  x.v_T_I = g.v_T_I;
-  x.bias.b_g = g.b_g;
-  x.bias.b_a = g.b_a;
-  return x;
-}
+using testing::TruthState;
 
 Vector15d ErrorOf(const NavState& est, const io::GroundTruthState& g) {
   return metrics::StateError(est, g, kFullErrorDim);
