@@ -16,6 +16,7 @@
 #include "estimation/metrics/trajectory_metrics.h"
 #include "estimation/models/imu/preintegration.h"
 #include "estimation/sim/rendezvous_scenarios.h"
+#include "estimation/smoother/batch_smoother.h"
 
 namespace dualspec::filter {
 namespace {
@@ -304,6 +305,61 @@ TEST(RendezvousAcceptance, DarkAgainstDeadReckoningOracle) {
   const auto band15 = metrics::MeanChiSquareBand(15, kSeeds);
   EXPECT_GT(standard.nees_full, band15.first);
   EXPECT_LT(standard.nees_full, band15.second);
+}
+
+TEST(RendezvousAcceptance, DarkInformationBound) {
+  // Is the dark ratio the filter's fault or the data's? The batch smoother (docs/smoother.md: all
+  // rows and IMU intervals in one nonlinear least-squares problem, re-linearised to convergence,
+  // same noise model) has, at the end of the run, exactly the information a causal filter has
+  // there (nothing but IMU after the last row), without the EKF's linearisation. If it ends no
+  // closer than the filter, no causal estimator on these measurements does much better.
+  // Also prints the gyro-bias error at the last row, split into the horizontal part (T x, y: the
+  // tilt rate that drives the position error through gravity) and the vertical one.
+  // (DUALSPEC_ACCEPTANCE_DIAGNOSTICS=1 to run; ~10 s.)
+  if (std::getenv("DUALSPEC_ACCEPTANCE_DIAGNOSTICS") == nullptr) GTEST_SKIP();
+  double filter_ms = 0.0, batch_ms = 0.0, oracle_ms = 0.0, span = 0.0;
+  double bg_h_ms = 0.0, bg_v_ms = 0.0, sigma_h_ms = 0.0;
+  for (int seed = 1; seed <= kSeeds; ++seed) {
+    const SimulatedRendezvous sim = SimulateRendezvous(RendezvousScenario::kDark, seed);
+    const VariantRun v = RunFilter(sim, FilterVariant::kStandard);
+    smoother::SmootherOptions so;
+    so.compute_covariance = false;
+    const smoother::SmootherResult batch = smoother::RunBatchSmoother(sim.dataset, v.run, so);
+    const Eigen::Vector3d p_end = sim.dataset.ground_truth->back().T_T_I.translation();
+    const double f = (v.run.states.back().state.p_T_I - p_end).norm();
+    const double b = (batch.nodes.back().p_T_I - p_end).norm();
+    const double o = OracleFinalPositionError(sim, &span);
+    filter_ms += f * f / kSeeds;
+    batch_ms += b * b / kSeeds;
+    oracle_ms += o * o / kSeeds;
+    int64_t last_vo = 0;
+    for (int c = 0; c < io::kDatasetCameras; ++c)
+      if (!sim.vo[c].measurements.empty())
+        last_vo = std::max(last_vo, sim.vo[c].measurements.back().t_ns);
+    const metrics::GroundTruthInterpolator gt(*sim.dataset.ground_truth);
+    for (const EkfStateRecord& r : v.run.states) {
+      if (r.state.t_ns < last_vo) continue;
+      const io::GroundTruthState g = gt.At(r.state.t_ns);
+      const Eigen::Vector3d e_T = g.T_T_I.R() * (r.state.bias.b_g - g.b_g);
+      bg_h_ms += e_T.head<2>().squaredNorm() / kSeeds;
+      bg_v_ms += e_T.z() * e_T.z() / kSeeds;
+      sigma_h_ms += r.sigma.segment<2>(kBg).squaredNorm() / kSeeds;  // I x, y: ~horizontal
+      break;
+    }
+    std::printf(
+        "dark seed %2d: final position error filter %.2f m, batch smoother %.2f m, "
+        "oracle %.2f m\n",
+        seed, f, b, o);
+  }
+  std::printf(
+      "dark: final position error RMS: filter %.2f m (ratio %.2f), batch smoother %.2f m (ratio "
+      "%.2f), oracle %.2f m\n",
+      std::sqrt(filter_ms), std::sqrt(filter_ms / oracle_ms), std::sqrt(batch_ms),
+      std::sqrt(batch_ms / oracle_ms), std::sqrt(oracle_ms));
+  std::printf(
+      "dark: gyro-bias error at the last row, RMS over seeds: horizontal %.2e rad/s (filter "
+      "sigma %.2e), vertical %.2e rad/s\n",
+      std::sqrt(bg_h_ms), std::sqrt(sigma_h_ms), std::sqrt(bg_v_ms));
 }
 
 }  // namespace
