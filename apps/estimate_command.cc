@@ -2,17 +2,20 @@
 // trajectory, its sigmas and the update log (docs/ekf.md).
 #include <gflags/gflags.h>
 
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
 #include <optional>
 #include <string>
+#include <utility>
 
 #include "apps/command.h"
 #include "apps/common_flags.h"
 #include "estimation/filter/ekf_runner.h"
 #include "estimation/io/asl_dataset.h"
+#include "estimation/io/atomic_file.h"
 #include "estimation/metrics/trajectory_metrics.h"
 #include "estimation/smoother/smoother_run.h"
 
@@ -26,6 +29,12 @@ DEFINE_string(init, "vo",
 DEFINE_double(gate_probability, 0.999,
               "chi-square gate of the standard variant: VO rows with a NIS above this quantile "
               "(6 dof) are rejected");
+DEFINE_string(estimate_extrinsic, "",
+              "--mode batch: cameras whose T_I_C the smoother estimates under a prior at "
+              "sensors.yaml's value, e.g. cam1 or cam0,cam1; writes OUT/calibration.yaml");
+DEFINE_string(estimate_time_offset, "",
+              "--mode batch: cameras whose time offset (t_imu = t_cam + td) the smoother "
+              "estimates, e.g. cam1; writes OUT/calibration.yaml");
 DEFINE_string(static_init, "off",
               "standard variant: auto (zero-velocity updates while the IMU finds the rig at rest "
               "at the start; assumes a target static in the inertial frame) or off");
@@ -38,6 +47,50 @@ namespace fs = std::filesystem;
 int Usage(const std::string& problem) {
   std::cerr << "dualspec estimate: " << problem << ". See `dualspec estimate --help`.\n";
   return kExitUsage;
+}
+
+// "cam1" / "cam0,cam1" / "" -> which cameras; nullopt (with `problem` set) on anything else.
+std::optional<std::array<bool, io::kDatasetCameras>> ParseCameraList(const std::string& flag,
+                                                                     const std::string& value,
+                                                                     std::string* problem) {
+  std::array<bool, io::kDatasetCameras> cameras = {false, false};
+  size_t start = 0;
+  while (start < value.size()) {
+    const size_t comma = value.find(',', start);
+    const std::string name =
+        value.substr(start, comma == std::string::npos ? comma : comma - start);
+    bool known = false;
+    for (int c = 0; c < io::kDatasetCameras; ++c) {
+      if (name == "cam" + std::to_string(c)) cameras[c] = known = true;
+    }
+    if (!known) {
+      *problem = "--" + flag + ": unknown camera '" + name + "' (cam0 or cam1, comma-separated)";
+      return std::nullopt;
+    }
+    if (comma == std::string::npos) break;
+    start = comma + 1;
+  }
+  return cameras;
+}
+
+void PrintCalibration(const smoother::SmootherResult& result,
+                      const smoother::SmootherOptions& options) {
+  constexpr double kDeg = 180.0 / 3.14159265358979323846;
+  for (int c = 0; c < io::kDatasetCameras; ++c) {
+    if (options.estimate_extrinsic[c]) {
+      const Eigen::Vector3d p = result.T_I_C[c].translation();
+      const Eigen::Matrix<double, 6, 1> s =
+          result.T_I_C_covariance[c].diagonal().cwiseMax(0.0).cwiseSqrt();
+      std::printf(
+          "  T_I_C%d estimated: p [%.4f %.4f %.4f] m (1-sigma %.2f %.2f %.2f mm), rotation "
+          "1-sigma %.3f %.3f %.3f deg\n",
+          c, p.x(), p.y(), p.z(), 1e3 * s[3], 1e3 * s[4], 1e3 * s[5], kDeg * s[0], kDeg * s[1],
+          kDeg * s[2]);
+    }
+    if (options.estimate_time_offset[c])
+      std::printf("  time offset cam%d: %.2f ms (1-sigma %.2f ms), t_imu = t_cam + offset\n", c,
+                  1e3 * result.time_offset_s[c], 1e3 * result.time_offset_sigma_s[c]);
+  }
 }
 
 void PrintCounts(const filter::EkfRunResult& run, const io::AslDataset& ds) {
@@ -91,6 +144,20 @@ int Run() {
     return Usage("unknown --mode '" + FLAGS_mode + "' (ekf, window or batch)");
   if (smoother_mode && FLAGS_variant != "standard")
     return Usage("--variant " + FLAGS_variant + " applies to --mode ekf only");
+  smoother::SmootherOptions smoother_options;
+  std::string problem;
+  const auto extrinsic = ParseCameraList("estimate_extrinsic", FLAGS_estimate_extrinsic, &problem);
+  if (!extrinsic) return Usage(problem);
+  const auto offset = ParseCameraList("estimate_time_offset", FLAGS_estimate_time_offset, &problem);
+  if (!offset) return Usage(problem);
+  smoother_options.estimate_extrinsic = *extrinsic;
+  smoother_options.estimate_time_offset = *offset;
+  const bool estimates_calibration =
+      !FLAGS_estimate_extrinsic.empty() || !FLAGS_estimate_time_offset.empty();
+  if (estimates_calibration && smoother_mode != smoother::SmootherMode::kBatch)
+    return Usage(
+        "--estimate_extrinsic and --estimate_time_offset need --mode batch (the EKF and the "
+        "window hold sensors.yaml's calibration)");
   filter::EkfRunOptions options;
   if (FLAGS_variant == "standard") {
     options.variant = filter::FilterVariant::kStandard;
@@ -124,11 +191,15 @@ int Run() {
 
   const io::AslDataset dataset = io::ReadAslDataset(FLAGS_dataset);  // InputError: exit 2
   filter::EkfRunResult run;
+  std::optional<smoother::SmootherResult> smoothed;
   try {
     run = filter::RunEkf(dataset, options);
-    if (smoother_mode)
-      run = smoother::RunSmootherMode(dataset, run, *smoother_mode, smoother::SmootherOptions())
-                .record;
+    if (smoother_mode) {
+      smoother::SmootherModeRun smoother_run =
+          smoother::RunSmootherMode(dataset, run, *smoother_mode, smoother_options);
+      run = std::move(smoother_run.record);
+      smoothed = std::move(smoother_run.smoother);
+    }
   } catch (const filter::EkfInputError& e) {
     std::cerr << "dualspec estimate: error: " << FLAGS_dataset << ": " << e.what()
               << ". Nothing was written.\n";
@@ -139,6 +210,12 @@ int Run() {
     const metrics::GroundTruthInterpolator gt(*dataset.ground_truth);
     metrics = filter::EvaluateRun(run, gt);
   }
+  // calibration.yaml first: a failure there leaves no trajectory that looks complete.
+  if (estimates_calibration) {
+    fs::create_directories(out);
+    io::WriteFileAtomically(out / "calibration.yaml",
+                            smoother::FormatCalibrationYaml(*smoothed, *extrinsic, *offset));
+  }
   filter::WriteEkfOutputs(out, run, metrics ? &*metrics : nullptr);
 
   std::printf("%s: %s (--variant %s, --init %s) on %s\n", out.string().c_str(),
@@ -146,13 +223,14 @@ int Run() {
               FLAGS_dataset.c_str());
   PrintCounts(run, dataset);
   if (metrics) PrintMetrics(*metrics);
+  if (estimates_calibration) PrintCalibration(*smoothed, smoother_options);
   for (const std::string& w : run.warnings)
     std::cerr << "dualspec estimate: warning: " << w << "\n";
   if (run.counts.warnings > static_cast<int>(run.warnings.size()))
     std::cerr << "dualspec estimate: " << run.counts.warnings - run.warnings.size()
               << " more warnings\n";
-  std::printf("  wrote trajectory.tum, sigma.csv, updates.csv%s\n",
-              metrics ? ", metrics.yaml" : "");
+  std::printf("  wrote trajectory.tum, sigma.csv, updates.csv%s%s\n",
+              metrics ? ", metrics.yaml" : "", estimates_calibration ? ", calibration.yaml" : "");
   return kExitOk;
 }
 
@@ -161,12 +239,17 @@ int Run() {
 DUALSPEC_REGISTER_COMMAND(
     estimate, "estimate", "estimate the IMU trajectory in the target frame from IMU and VO",
     "dualspec estimate --dataset DS --mode ekf|window|batch --out OUT [--variant standard|thesis] "
-    "[--init vo|groundtruth] [--gate_probability P] [--static_init auto|off]\n\n"
+    "[--init vo|groundtruth] [--gate_probability P] [--static_init auto|off] "
+    "[--estimate_extrinsic cam1] [--estimate_time_offset cam1]\n\n"
     "Runs the filter over DS (ASL layout: imu0, vo0, vo1, sensors.yaml, optional ground truth) "
     "and writes OUT/trajectory.tum (T_T_I at every IMU sample after initialisation), "
     "OUT/sigma.csv (1-sigma of attitude [rad], position, velocity and biases), OUT/updates.csv "
     "(every VO row: stream, status, NIS) and, with ground truth, OUT/metrics.yaml (ATE, NEES). "
-    "Prints the counts of IMU samples, updates per stream and gaps (docs/ekf.md).",
-    {"dataset", "mode", "variant", "init", "gate_probability", "static_init", "out"}, Run);
+    "Prints the counts of IMU samples, updates per stream and gaps (docs/ekf.md). With --mode "
+    "batch, --estimate_extrinsic / --estimate_time_offset also estimate T_I_C and the time "
+    "offset of the cameras named, with 1-sigma, into OUT/calibration.yaml (docs/smoother.md).",
+    {"dataset", "mode", "variant", "init", "gate_probability", "static_init", "estimate_extrinsic",
+     "estimate_time_offset", "out"},
+    Run);
 
 }  // namespace dualspec::app

@@ -15,6 +15,8 @@
 
 #include "estimation/io/asl_dataset.h"
 #include "estimation/io/tum.h"
+#include "estimation/models/geometry/so3.h"
+#include "estimation/sim/rendezvous_scenarios.h"
 #include "filter/ekf_test_util.h"
 #include "test_support.h"
 
@@ -239,7 +241,59 @@ TEST(EstimateCommand, WrongCommandLinesExit64) {
   EXPECT_EQ(RunTool(base + " --init=magic", root / "log.txt").exit_code, 64);
   EXPECT_EQ(RunTool(base + " --gate_probability=1.5", root / "log.txt").exit_code, 64);
   EXPECT_EQ(RunTool("estimate --dataset=" + ds.string(), root / "log.txt").exit_code, 64);
+  // Calibration is estimated by the batch smoother only, for cameras that exist.
+  for (const char* flags :
+       {" --mode=ekf --estimate_time_offset=cam1", " --mode=window --estimate_extrinsic=cam1",
+        " --mode=batch --estimate_extrinsic=cam2",
+        " --mode=batch --estimate_time_offset=cam0,,cam1"}) {
+    const ToolRun run = RunTool(base + flags, root / "log.txt");
+    EXPECT_EQ(run.exit_code, 64) << flags << "\n" << run.output;
+  }
   EXPECT_TRUE(DirEmptyOrAbsent(out));
+}
+
+// A thermal stream stamped 40 ms late: `--mode batch --estimate_time_offset cam1` finds the
+// offset (t_imu = t_cam + td, so td = -40 ms) within 3 sigma and writes it to calibration.yaml.
+TEST(EstimateCommand, BatchEstimatesTheThermalTimeOffsetIntoCalibrationYaml) {
+  const fs::path root = testing::ScratchDir("calibration");
+  ScenarioOptions options;
+  options.duration_s = 60.0;
+  SimulatedRendezvous sim = SimulateRendezvous(RendezvousScenario::kNominal, 4, options);
+  constexpr int64_t kDelayNs = 40000000;
+  for (io::VoMeasurement& m : sim.dataset.vo[1]) m.t_ns += kDelayNs;
+  const fs::path ds = root / "ds";
+  io::WriteAslDataset(ds, sim.dataset);
+  const fs::path out = root / "out";
+  const ToolRun run = RunTool("estimate --dataset=" + ds.string() + " --mode=batch" +
+                                  " --estimate_time_offset=cam1 --estimate_extrinsic=cam1" +
+                                  " --out=" + out.string(),
+                              root / "log.txt");
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_NE(run.output.find("time offset cam1:"), std::string::npos) << run.output;
+  const YAML::Node cal = YAML::LoadFile((out / "calibration.yaml").string());
+  const double td = cal["cam1"]["timeshift_cam_imu_s"].as<double>();
+  const double td_sigma = cal["cam1"]["timeshift_sigma_s"].as<double>();
+  std::printf("  td %.2f ms, sigma %.2f ms\n", 1e3 * td, 1e3 * td_sigma);
+  EXPECT_TRUE(cal["cam1"]["time_offset_estimated"].as<bool>());
+  EXPECT_FALSE(cal["cam0"]["time_offset_estimated"].as<bool>());
+  EXPECT_FALSE(cal["cam0"]["T_imu_cam_estimated"].as<bool>());
+  EXPECT_EQ(cal["cam0"]["timeshift_cam_imu_s"].as<double>(), 0.0);
+  ASSERT_GT(td_sigma, 0.0);
+  // 60 s of the nominal run: sigma about 8 ms (6 ms over 110 s, docs/smoother.md).
+  EXPECT_LT(td_sigma, 0.015);
+  EXPECT_LE(std::abs(td + 1e-9 * kDelayNs), 3.0 * td_sigma);
+  // T_I_C1 started at the truth; the estimate stays within 3 sigma of it.
+  Eigen::Matrix4d M;
+  for (int i = 0; i < 4; ++i)
+    for (int j = 0; j < 4; ++j) M(i, j) = cal["cam1"]["T_imu_cam"][i][j].as<double>();
+  const Eigen::Matrix3d R_true = sim.dataset.sensors.cams[1]->T_I_C.R();
+  const Eigen::Vector3d rotation_error =
+      LogSO3<double>(Eigen::Matrix3d(R_true.transpose() * M.topLeftCorner<3, 3>()));
+  for (int a = 0; a < 3; ++a) {
+    const double sigma = cal["cam1"]["sigma_rotation_rad"][a].as<double>();
+    ASSERT_GT(sigma, 0.0);
+    EXPECT_LE(std::abs(rotation_error[a]), 3.0 * sigma) << "axis " << a;
+  }
 }
 
 // The simulator's scenarios, when `dualspec simulate` is built into the tool.

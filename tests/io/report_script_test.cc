@@ -65,8 +65,8 @@ TEST(FindReportScript, PrefersTheEnvironmentFolderThenTheSourceTree) {
   // The test binary sits in a build tree inside the source tree: scripts/ above it.
   const fs::path found = FindReportScript("compare_report.py");
   ASSERT_FALSE(found.empty());
-  EXPECT_TRUE(fs::equivalent(found, fs::path(DUALSPEC_SOURCE_DIR) / "scripts" /
-                                        "compare_report.py"));
+  EXPECT_TRUE(
+      fs::equivalent(found, fs::path(DUALSPEC_SOURCE_DIR) / "scripts" / "compare_report.py"));
   EXPECT_TRUE(FindReportScript("no_such_report.py").empty());
 }
 
