@@ -17,15 +17,11 @@
 #include <vector>
 
 #include "estimation/io/asl_dataset.h"
+#include "estimation/models/geometry/eigen_types.h"
 #include "estimation/models/geometry/se3.h"
 #include "estimation/models/imu/imu_types.h"
 
 namespace dualspec::filter {
-
-using Vector6d = Eigen::Matrix<double, 6, 1>;
-using Matrix6d = Eigen::Matrix<double, 6, 6>;
-using Vector15d = Eigen::Matrix<double, 15, 1>;
-using Matrix15d = Eigen::Matrix<double, 15, 15>;
 
 /// Offsets of the error-state blocks.
 inline constexpr int kTheta = 0;

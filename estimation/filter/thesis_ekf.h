@@ -27,7 +27,6 @@ namespace dualspec::filter {
 class ThesisEkf : public NavigationFilter {
  public:
   using Cameras = std::array<std::optional<io::CameraSensorConfig>, io::kDatasetCameras>;
-  using Matrix9d = Eigen::Matrix<double, 9, 9>;
 
   /// Noise figures and gravity_T from `imu` (must be valid; the random walks are unused).
   ThesisEkf(const PreintegrationParams& imu, const Cameras& cameras);

@@ -23,18 +23,12 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
+#include "estimation/models/geometry/eigen_types.h"
 #include "estimation/models/geometry/se3.h"
 #include "estimation/models/geometry/so3.h"
 #include "estimation/models/imu/preintegration.h"
 
 namespace dualspec::smoother {
-
-using Vector6d = Eigen::Matrix<double, 6, 1>;
-using Vector9d = Eigen::Matrix<double, 9, 1>;
-using Vector15d = Eigen::Matrix<double, 15, 1>;
-using Matrix6d = Eigen::Matrix<double, 6, 6>;
-using Matrix9d = Eigen::Matrix<double, 9, 9>;
-using Matrix15d = Eigen::Matrix<double, 15, 15>;
 
 inline constexpr int kPoseSize = 7;
 inline constexpr int kPoseTangentSize = 6;
