@@ -381,13 +381,8 @@ VoStatus StreamingEkf::InitializeFromVo(const io::VoMeasurement& row, const ImuS
 bool StreamingEkf::InitializeFromGroundTruth(const ImuSample& sample) {
   if (ground_truth_ == nullptr || !ground_truth_->Covers(sample.t_ns)) return false;
   const io::GroundTruthState g = ground_truth_->At(sample.t_ns);
-  NavState x;
+  NavState x = NavStateFromGroundTruth(g);
   x.t_ns = sample.t_ns;
-  x.R_T_I = g.T_T_I.R();
-  x.p_T_I = g.T_T_I.translation();
-  x.v_T_I = g.v_T_I;
-  x.bias.b_g = g.b_g;
-  x.bias.b_a = g.b_a;
   const InitPrior& prior = options_.prior;
   Vector15d sigma;
   sigma << Eigen::Vector3d::Constant(prior.gt_attitude_sigma),

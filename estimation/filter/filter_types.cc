@@ -72,4 +72,15 @@ VoPoseOfImu ImuPoseFromVo(const io::VoMeasurement& measurement,
   return out;
 }
 
+NavState NavStateFromGroundTruth(const io::GroundTruthState& truth) {
+  NavState x;
+  x.t_ns = truth.t_ns;
+  x.R_T_I = truth.T_T_I.R();
+  x.p_T_I = truth.T_T_I.translation();
+  x.v_T_I = truth.v_T_I;
+  x.bias.b_g = truth.b_g;
+  x.bias.b_a = truth.b_a;
+  return x;
+}
+
 }  // namespace dualspec::filter

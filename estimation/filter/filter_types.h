@@ -43,6 +43,9 @@ struct NavState {
   SE3d T_T_I() const { return SE3d(R_T_I, p_T_I); }
 };
 
+/// The ground-truth state as a filter state, biases included.
+NavState NavStateFromGroundTruth(const io::GroundTruthState& truth);
+
 /// What became of one VO row.
 enum class VoStatus {
   kAccepted,         ///< fused

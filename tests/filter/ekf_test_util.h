@@ -35,14 +35,7 @@ inline PreintegrationParams ImuParams(const io::SensorsConfig& s) {
 
 /// The ground truth as a filter state, biases included (a 9-state filter ignores them).
 inline filter::NavState TruthState(const io::GroundTruthState& g) {
-  filter::NavState x;
-  x.t_ns = g.t_ns;
-  x.R_T_I = g.T_T_I.R();
-  x.p_T_I = g.T_T_I.translation();
-  x.v_T_I = g.v_T_I;
-  x.bias.b_g = g.b_g;
-  x.bias.b_a = g.b_a;
-  return x;
+  return filter::NavStateFromGroundTruth(g);
 }
 
 /// The rig of data/demo/sensors.yaml: cameras along +x of I, thermal 1 degree off the visible.

@@ -179,5 +179,21 @@ TEST(ImuPoseFromVo, CovarianceMatchesMonteCarloOfTheNoiseModel) {
   EXPECT_GT((stated.block<3, 3>(3, 0)).norm(), 0.3 * std::sqrt(stated(0, 0) * stated(3, 3)));
 }
 
+TEST(NavStateFromGroundTruth, CarriesEveryFieldOfTheTruth) {
+  io::GroundTruthState g;
+  g.t_ns = 123456789;
+  g.T_T_I = SE3d(ExpSO3<double>(Eigen::Vector3d(0.1, -0.2, 0.3)), Eigen::Vector3d(1, 2, 3));
+  g.v_T_I = Eigen::Vector3d(0.4, 0.5, -0.6);
+  g.b_g = Eigen::Vector3d(1e-3, -2e-3, 3e-3);
+  g.b_a = Eigen::Vector3d(0.01, 0.02, -0.03);
+  const NavState x = NavStateFromGroundTruth(g);
+  EXPECT_EQ(x.t_ns, g.t_ns);
+  EXPECT_TRUE(x.R_T_I.isApprox(g.T_T_I.R(), 1e-15));
+  EXPECT_EQ(x.p_T_I, g.T_T_I.translation());
+  EXPECT_EQ(x.v_T_I, g.v_T_I);
+  EXPECT_EQ(x.bias.b_g, g.b_g);
+  EXPECT_EQ(x.bias.b_a, g.b_a);
+}
+
 }  // namespace
 }  // namespace dualspec::filter
