@@ -9,11 +9,16 @@
 #include <utility>
 
 #include "estimation/filter/chi_square.h"
+#include "estimation/smoother/selected_inversion.h"
 
 namespace dualspec::smoother {
 namespace {
 
 using Clock = std::chrono::steady_clock;
+
+constexpr char kRankDeficient[] =
+    "the marginal covariances could not be computed (rank-deficient problem): sigma.csv and NEES "
+    "are left out";
 
 double SecondsSince(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
@@ -119,9 +124,20 @@ class BatchProblem {
     so.parameter_tolerance = 1e-10;
     so.logging_type = ceres::SILENT;
     ceres::Solver::Summary summary;
+    const Clock::time_point start = Clock::now();
     ceres::Solve(so, problem_.get(), &summary);
+    SolverPass pass;
+    pass.iterations = static_cast<int>(summary.iterations.size());
+    pass.total_s = SecondsSince(start);
+    pass.preprocessor_s = summary.preprocessor_time_in_seconds;
+    pass.linear_solver_s = summary.linear_solver_time_in_seconds;
+    pass.residual_s = summary.residual_evaluation_time_in_seconds;
+    pass.jacobian_s = summary.jacobian_evaluation_time_in_seconds;
+    pass.initial_cost = summary.initial_cost;
+    pass.final_cost = summary.final_cost;
+    result->timing.passes.push_back(pass);
     if (result->solver_iterations == 0) result->initial_cost = summary.initial_cost;
-    result->solver_iterations += static_cast<int>(summary.iterations.size());
+    result->solver_iterations += pass.iterations;
     result->final_cost = summary.final_cost;
     if (summary.termination_type == ceres::FAILURE)
       result->warnings.push_back("solver failed: " + summary.message);
@@ -161,9 +177,70 @@ class BatchProblem {
     for (size_t k = 0; k < imu_blocks_.size(); ++k) AddImuResidual(static_cast<int>(k));
   }
 
+  // Marginals by the selected inversion of the chain's information (selected_inversion.h), the
+  // estimated calibration as the arrowhead's global columns.
   bool Covariances(SmootherResult* result) {
+    if (options_.covariance_algorithm != CovarianceAlgorithm::kSelectedInversion)
+      return CeresCovariances(result);
+    ceres::Problem::EvaluateOptions eo;
+    for (NodeBlocks& n : nodes_) {
+      eo.parameter_blocks.push_back(n.pose.data());
+      eo.parameter_blocks.push_back(n.speed_bias.data());
+    }
+    // Held calibration blocks are left out of the list, so Evaluate treats them as constant.
+    std::array<int, io::kDatasetCameras> extrinsic_col = {-1, -1};
+    std::array<int, io::kDatasetCameras> offset_col = {-1, -1};
+    int num_global = 0;
+    for (int c = 0; c < io::kDatasetCameras; ++c) {
+      if (extrinsic_estimated_[c]) {
+        extrinsic_col[c] = num_global;
+        num_global += kPoseTangentSize;
+        eo.parameter_blocks.push_back(extrinsic_[c].data());
+      }
+      if (offset_estimated_[c]) {
+        offset_col[c] = num_global++;
+        eo.parameter_blocks.push_back(&time_offset_[c]);
+      }
+    }
+    eo.num_threads = options_.num_threads;
+    ceres::CRSMatrix jacobian;
+    const Clock::time_point start = Clock::now();
+    if (!problem_->Evaluate(eo, nullptr, nullptr, nullptr, &jacobian)) {
+      result->warnings.push_back(
+          "the Jacobian for the marginal covariances could not be evaluated");
+      return false;
+    }
+    result->timing.covariance_jacobian_s = SecondsSince(start);
+    ChainInformation info;
+    std::string error;
+    if (!ChainInformationFromJacobian(jacobian, static_cast<int>(nodes_.size()), num_global, &info,
+                                      &error)) {
+      result->warnings.push_back("marginal covariances: " + error);
+      return false;
+    }
+    ChainMarginals marginals;
+    if (!ChainMarginalCovariances(info, &marginals)) {
+      result->warnings.push_back(kRankDeficient);
+      return false;
+    }
+    result->node_covariances = std::move(marginals.node);
+    for (int c = 0; c < io::kDatasetCameras; ++c) {
+      if (extrinsic_col[c] >= 0)
+        result->T_I_C_covariance[c] = marginals.global.block<kPoseTangentSize, kPoseTangentSize>(
+            extrinsic_col[c], extrinsic_col[c]);
+      if (offset_col[c] >= 0)
+        result->time_offset_sigma_s[c] =
+            std::sqrt(std::max(marginals.global(offset_col[c], offset_col[c]), 0.0));
+    }
+    return true;
+  }
+
+  // The cross-check (SmootherOptions::covariance_algorithm).
+  bool CeresCovariances(SmootherResult* result) {
     ceres::Covariance::Options co;
-    co.algorithm_type = ceres::SPARSE_QR;
+    co.algorithm_type = options_.covariance_algorithm == CovarianceAlgorithm::kCeresDenseSvd
+                            ? ceres::DENSE_SVD
+                            : ceres::SPARSE_QR;
     co.num_threads = options_.num_threads;
     ceres::Covariance covariance(co);
     std::vector<std::pair<const double*, const double*>> blocks;
@@ -177,9 +254,7 @@ class BatchProblem {
       if (offset_estimated_[c]) blocks.emplace_back(&time_offset_[c], &time_offset_[c]);
     }
     if (!covariance.Compute(blocks, problem_.get())) {
-      result->warnings.push_back(
-          "the marginal covariances could not be computed (rank-deficient problem): sigma.csv "
-          "and NEES are left out");
+      result->warnings.push_back(kRankDeficient);
       return false;
     }
     result->node_covariances.resize(nodes_.size());
@@ -268,12 +343,22 @@ SmootherResult RunBatchSmoother(const io::AslDataset& dataset, const filter::Ekf
 
   const Clock::time_point start = Clock::now();
   BatchProblem problem(dataset, std::move(graph), std::move(nodes), options);
+  result.timing.build_s = SecondsSince(start);
+  const auto reject = [&]() {
+    const Clock::time_point t = Clock::now();
+    const int removed = problem.RejectOutliers();
+    result.timing.passes.back().outliers_removed = removed;
+    result.timing.outliers_s += SecondsSince(t);
+    return removed;
+  };
   problem.Solve(&result);
-  problem.RejectOutliers();
+  reject();
+  const Clock::time_point relinearise_start = Clock::now();
   problem.Relinearise();
+  result.timing.preintegration_s += SecondsSince(relinearise_start);
   problem.Solve(&result);
   // A second pass catches rows that only stand out once the first outliers are gone.
-  if (problem.RejectOutliers() > 0) problem.Solve(&result);
+  if (reject() > 0) problem.Solve(&result);
   result.solve_seconds = SecondsSince(start);
   if (options.compute_covariance) {
     const Clock::time_point cov_start = Clock::now();

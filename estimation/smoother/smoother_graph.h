@@ -25,6 +25,11 @@
 
 namespace dualspec::smoother {
 
+/// The batch's marginal covariances: the selected inversion of the chain's information
+/// (selected_inversion.h, O(N)), or ceres::Covariance as a cross-check (SPARSE_QR: the former
+/// path, slow on long runs; DENSE_SVD: a dense inverse, small problems only).
+enum class CovarianceAlgorithm { kSelectedInversion, kCeresSparseQr, kCeresDenseSvd };
+
 struct SmootherOptions {
   double max_node_interval_s = 0.5;     ///< a node at least this often, VO or not
   double min_node_separation_s = 0.05;  ///< VO rows closer than this to a node share it
@@ -48,6 +53,8 @@ struct SmootherOptions {
   int max_iterations = 50;
   int num_threads = 1;
   bool compute_covariance = true;
+  /// Batch: how the marginal covariances are computed.
+  CovarianceAlgorithm covariance_algorithm = CovarianceAlgorithm::kSelectedInversion;
   /// Window smoother: states in the window.
   int window_size = 10;
   /// Window smoother: iterations per window solve (the window starts near its optimum).
@@ -102,6 +109,28 @@ ceres::CostFunction* MakeVoResidual(const io::AslDataset& dataset, const Smoothe
 /// The prior of the first state (SmootherOptions' sigmas).
 ceres::CostFunction* MakeFirstStatePrior(const NodeBlocks& initial, const SmootherOptions& o);
 
+/// One Ceres solve of the batch (from its Summary), wall clock.
+struct SolverPass {
+  int iterations = 0;
+  double total_s = 0.0;          ///< the whole Solve call
+  double preprocessor_s = 0.0;   ///< incl. the fill-reducing ordering
+  double linear_solver_s = 0.0;  ///< factorisations and solves
+  double residual_s = 0.0;       ///< residual-only evaluations
+  double jacobian_s = 0.0;       ///< residual + Jacobian evaluations
+  double initial_cost = 0.0;
+  double final_cost = 0.0;
+  int outliers_removed = 0;  ///< VO rows rejected after this pass
+};
+
+/// Where the batch's time went (for the budget in docs/smoother.md), wall clock.
+struct SmootherTiming {
+  std::vector<SolverPass> passes;
+  double build_s = 0.0;                ///< problem construction incl. the first preintegration
+  double preintegration_s = 0.0;       ///< re-preintegration at the solved biases
+  double outliers_s = 0.0;             ///< chi-square of every row, removals
+  double covariance_jacobian_s = 0.0;  ///< Problem::Evaluate for the marginals
+};
+
 /// What a smoother run produced.
 struct SmootherResult {
   std::string name;  ///< "batch smoother", "window smoother"
@@ -120,6 +149,7 @@ struct SmootherResult {
   double final_cost = 0.0;
   double solve_seconds = 0.0;       ///< optimisation(s), wall clock
   double covariance_seconds = 0.0;  ///< marginal covariances, wall clock
+  SmootherTiming timing;            ///< batch only
   std::vector<std::string> warnings;
 };
 

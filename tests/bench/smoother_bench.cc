@@ -68,13 +68,33 @@ void BM_Batch(benchmark::State& state) {
   SmootherOptions options;
   options.compute_covariance = false;
   size_t nodes = 0;
+  SmootherTiming timing;
   for (auto _ : state) {
     const SmootherResult r = RunBatchSmoother(p.dataset, p.ekf, options);
     nodes = r.nodes.size();
+    timing = r.timing;
     benchmark::DoNotOptimize(r.final_cost);
   }
   state.counters["nodes"] = static_cast<double>(nodes);
   state.counters["imu_samples"] = static_cast<double>(p.dataset.imu.size());
+  // Where the (last repetition's) time went, for the profile in docs/smoother.md.
+  double iterations = 0, linear = 0, jacobian = 0, residual = 0, preprocess = 0;
+  for (const SolverPass& pass : timing.passes) {
+    iterations += pass.iterations;
+    linear += pass.linear_solver_s;
+    jacobian += pass.jacobian_s;
+    residual += pass.residual_s;
+    preprocess += pass.preprocessor_s;
+  }
+  state.counters["passes"] = static_cast<double>(timing.passes.size());
+  state.counters["iterations"] = iterations;
+  state.counters["build_s"] = timing.build_s;
+  state.counters["preprocessor_s"] = preprocess;
+  state.counters["linear_s"] = linear;
+  state.counters["jacobian_s"] = jacobian;
+  state.counters["residual_s"] = residual;
+  state.counters["preintegration_s"] = timing.preintegration_s;
+  state.counters["outliers_s"] = timing.outliers_s;
 }
 BENCHMARK(BM_Batch)->Arg(10)->Arg(60)->Unit(benchmark::kSecond)->Iterations(1);
 
@@ -87,6 +107,18 @@ void BM_BatchCovariance(benchmark::State& state) {
   }
 }
 BENCHMARK(BM_BatchCovariance)->Arg(2)->Arg(10)->Unit(benchmark::kSecond)->Iterations(1);
+
+// The former path (ceres::Covariance, SPARSE_QR), for the before/after figure.
+void BM_BatchCeresCovariance(benchmark::State& state) {
+  const Prepared& p = Dataset(static_cast<int>(state.range(0)));
+  SmootherOptions options;
+  options.covariance_algorithm = CovarianceAlgorithm::kCeresSparseQr;
+  for (auto _ : state) {
+    const SmootherResult r = RunBatchSmoother(p.dataset, p.ekf, options);
+    state.counters["covariance_s"] = r.covariance_seconds;
+  }
+}
+BENCHMARK(BM_BatchCeresCovariance)->Arg(2)->Arg(10)->Unit(benchmark::kSecond)->Iterations(1);
 
 }  // namespace
 }  // namespace dualspec::smoother
