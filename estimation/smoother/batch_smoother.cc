@@ -62,6 +62,7 @@ class BatchProblem {
     problem_->AddResidualBlock(MakeFirstStatePrior(nodes_[0], options_), nullptr,
                                nodes_[0].pose.data(), nodes_[0].speed_bias.data());
     imu_blocks_.assign(num_nodes > 0 ? num_nodes - 1 : 0, nullptr);
+    lin_bias_.resize(imu_blocks_.size());
     for (int k = 0; k + 1 < num_nodes; ++k) {
       AddImuResidual(k);
       const double dt = 1e-9 * static_cast<double>(dataset_.imu[graph_.node_imu[k + 1]].t_ns -
@@ -81,8 +82,17 @@ class BatchProblem {
           huber_.get(), n.pose.data(), n.speed_bias.data(), extrinsic_[c].data(), &time_offset_[c]);
       camera_used[c] = true;
     }
+    // The chain's natural elimination order, calibration last: the information is banded
+    // (arrowhead with calibration), so this order has no fill outside the band and border.
+    ordering_ = std::make_shared<ceres::ParameterBlockOrdering>();
+    for (int k = 0; k < num_nodes; ++k) {
+      ordering_->AddElementToGroup(nodes_[k].pose.data(), k);
+      ordering_->AddElementToGroup(nodes_[k].speed_bias.data(), k);
+    }
     for (int c = 0; c < io::kDatasetCameras; ++c) {
       if (!camera_used[c]) continue;
+      ordering_->AddElementToGroup(extrinsic_[c].data(), num_nodes);
+      ordering_->AddElementToGroup(&time_offset_[c], num_nodes);
       problem_->SetManifold(extrinsic_[c].data(), &pose_manifold_);
       if (options_.estimate_extrinsic[c]) {
         Vector6d sigma;
@@ -108,7 +118,8 @@ class BatchProblem {
 
   void AddImuResidual(int k) {
     if (imu_blocks_[k] != nullptr) problem_->RemoveResidualBlock(imu_blocks_[k]);
-    const PreintegratedImu pim = PreintegrateInterval(dataset_, graph_, k, BiasOf(nodes_[k]));
+    lin_bias_[k] = BiasOf(nodes_[k]);
+    const PreintegratedImu pim = PreintegrateInterval(dataset_, graph_, k, lin_bias_[k]);
     imu_blocks_[k] = problem_->AddResidualBlock(
         ImuPreintegrationResidual::Create(pim), nullptr, nodes_[k].pose.data(),
         nodes_[k].speed_bias.data(), nodes_[k + 1].pose.data(), nodes_[k + 1].speed_bias.data());
@@ -119,10 +130,15 @@ class BatchProblem {
     so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
     so.max_num_iterations = options_.max_iterations;
     so.num_threads = options_.num_threads;
-    so.function_tolerance = 1e-10;
+    so.function_tolerance = options_.function_tolerance;
     so.gradient_tolerance = 1e-12;
-    so.parameter_tolerance = 1e-10;
+    so.parameter_tolerance = options_.parameter_tolerance;
     so.logging_type = ceres::SILENT;
+    // Every pass starts near its optimum (the EKF's trajectory, then the previous solution), so
+    // an almost undamped Gauss-Newton step converges quadratically; the default radius (1e4)
+    // damped the chain's long-wavelength modes and took 8-9 linearly converging iterations.
+    so.initial_trust_region_radius = 1e10;
+    so.linear_solver_ordering = ordering_;
     ceres::Solver::Summary summary;
     const Clock::time_point start = Clock::now();
     ceres::Solve(so, problem_.get(), &summary);
@@ -173,8 +189,20 @@ class BatchProblem {
     return res.squaredNorm();
   }
 
-  void Relinearise() {
-    for (size_t k = 0; k < imu_blocks_.size(); ++k) AddImuResidual(static_cast<int>(k));
+  // Re-preintegrates the intervals whose first node's biases left the linearisation point by
+  // more than the thresholds; returns how many.
+  int Relinearise() {
+    int count = 0;
+    for (size_t k = 0; k < imu_blocks_.size(); ++k) {
+      const ImuBias b = BiasOf(nodes_[k]);
+      if ((b.b_g - lin_bias_[k].b_g).lpNorm<Eigen::Infinity>() <= options_.relinearise_gyro_bias &&
+          (b.b_a - lin_bias_[k].b_a).lpNorm<Eigen::Infinity>() <= options_.relinearise_accel_bias &&
+          (options_.relinearise_gyro_bias > 0.0 || options_.relinearise_accel_bias > 0.0))
+        continue;
+      AddImuResidual(static_cast<int>(k));
+      ++count;
+    }
+    return count;
   }
 
   // Marginals by the selected inversion of the chain's information (selected_inversion.h), the
@@ -313,11 +341,13 @@ class BatchProblem {
   std::unique_ptr<ceres::HuberLoss> huber_;
   std::unique_ptr<ceres::Problem> problem_;
   double gate_ = 0.0;
+  std::shared_ptr<ceres::ParameterBlockOrdering> ordering_;
   std::array<std::array<double, kPoseSize>, io::kDatasetCameras> extrinsic_;
   std::array<double, io::kDatasetCameras> time_offset_ = {0.0, 0.0};
   std::array<bool, io::kDatasetCameras> extrinsic_estimated_ = {false, false};
   std::array<bool, io::kDatasetCameras> offset_estimated_ = {false, false};
   std::vector<ceres::ResidualBlockId> imu_blocks_;
+  std::vector<ImuBias> lin_bias_;  ///< linearisation point of each IMU residual
   std::vector<ceres::ResidualBlockId> vo_blocks_;
 };
 
@@ -354,7 +384,7 @@ SmootherResult RunBatchSmoother(const io::AslDataset& dataset, const filter::Ekf
   problem.Solve(&result);
   reject();
   const Clock::time_point relinearise_start = Clock::now();
-  problem.Relinearise();
+  result.timing.relinearised = problem.Relinearise();
   result.timing.preintegration_s += SecondsSince(relinearise_start);
   problem.Solve(&result);
   // A second pass catches rows that only stand out once the first outliers are gone.

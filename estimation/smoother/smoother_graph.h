@@ -51,6 +51,14 @@ struct SmootherOptions {
   /// (removed); the Huber loss switches to linear at the same value.
   double gate_probability = 0.999;
   int max_iterations = 50;
+  /// Batch: Ceres' function and parameter tolerances of each solve.
+  double function_tolerance = 1e-10;
+  double parameter_tolerance = 1e-10;
+  /// Batch: after the first solve an interval is re-preintegrated only when the solved biases of
+  /// its first node moved further than this from the preintegration's linearisation point (the
+  /// residual's first-order bias correction covers smaller moves); 0 relinearises every interval.
+  double relinearise_gyro_bias = 0.0;   ///< rad/s
+  double relinearise_accel_bias = 0.0;  ///< m/s^2
   int num_threads = 1;
   bool compute_covariance = true;
   /// Batch: how the marginal covariances are computed.
@@ -127,6 +135,7 @@ struct SmootherTiming {
   std::vector<SolverPass> passes;
   double build_s = 0.0;                ///< problem construction incl. the first preintegration
   double preintegration_s = 0.0;       ///< re-preintegration at the solved biases
+  int relinearised = 0;                ///< intervals re-preintegrated
   double outliers_s = 0.0;             ///< chi-square of every row, removals
   double covariance_jacobian_s = 0.0;  ///< Problem::Evaluate for the marginals
 };
