@@ -1,0 +1,191 @@
+// Node placement and the IMU-rate run record of the smoothers (smoother_graph.h): a node near
+// every VO row, no gap longer than the interval (blind periods included), rows within the merge
+// distance sharing a node, the row statuses before the start and without a camera, and
+// ToRunRecord passing through the nodes with their sigmas.
+#include "estimation/smoother/smoother_graph.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "estimation/filter/ekf_runner.h"
+#include "estimation/sim/rendezvous_scenarios.h"
+
+namespace dualspec::smoother {
+namespace {
+
+constexpr int64_t kMs = 1000000;
+
+io::AslDataset ShortDataset(double seconds, uint64_t seed) {
+  ScenarioOptions options;
+  options.duration_s = seconds;
+  return SimulateRendezvous(RendezvousScenario::kNominal, seed, options).dataset;
+}
+
+int64_t ImuPeriodNs(const io::AslDataset& ds) { return ds.imu[1].t_ns - ds.imu[0].t_ns; }
+
+TEST(SmootherGraph, ANodeNearEveryRowAndNoGapLongerThanTheInterval) {
+  io::AslDataset ds = ShortDataset(30.0, 4);
+  // A blind period: no VO of either camera in [10 s, 14 s) after the first IMU sample.
+  const int64_t t0 = ds.imu.front().t_ns;
+  for (auto& stream : ds.vo)
+    stream.erase(std::remove_if(stream.begin(), stream.end(),
+                                [&](const io::VoMeasurement& m) {
+                                  return m.t_ns >= t0 + 10000 * kMs && m.t_ns < t0 + 14000 * kMs;
+                                }),
+                 stream.end());
+  SmootherOptions options;
+  const int64_t t_start = ds.imu[50].t_ns;
+  const SmootherGraph g = BuildGraph(ds, t_start, options);
+  const int64_t period = ImuPeriodNs(ds);
+  const int64_t max_gap = static_cast<int64_t>(options.max_node_interval_s * 1e9);
+  const int64_t merge = static_cast<int64_t>(options.min_node_separation_s * 1e9);
+
+  ASSERT_GE(g.node_imu.size(), 30u);
+  EXPECT_EQ(g.node_imu.front(), 50u);
+  EXPECT_EQ(g.node_imu.back(), ds.imu.size() - 1);
+  int nodes_in_blind_period = 0;
+  for (size_t k = 1; k < g.node_imu.size(); ++k) {
+    ASSERT_GT(g.node_imu[k], g.node_imu[k - 1]);
+    const int64_t gap = ds.imu[g.node_imu[k]].t_ns - ds.imu[g.node_imu[k - 1]].t_ns;
+    // Fill-in nodes sit at the sample nearest to the evenly spaced instant: half a period off.
+    EXPECT_LE(gap, max_gap + period) << "nodes " << k - 1 << ", " << k;
+    const int64_t t = ds.imu[g.node_imu[k]].t_ns - t0;
+    if (t > 10000 * kMs && t < 14000 * kMs) ++nodes_in_blind_period;
+  }
+  EXPECT_GE(nodes_in_blind_period, 7);  // 4 s at <= 0.5 s
+
+  // Every usable row has a node at its nearest sample, or shares an earlier node it follows
+  // within the merge distance.
+  ASSERT_EQ(g.node_rows.size(), g.node_imu.size());
+  int attached = 0;
+  for (size_t r = 0; r < g.rows.size(); ++r) {
+    const VoRow& row = g.rows[r];
+    if (row.row.t_ns < t_start) {
+      EXPECT_EQ(row.status, filter::VoStatus::kBeforeInit);
+      EXPECT_EQ(row.node, -1);
+      continue;
+    }
+    EXPECT_EQ(row.status, filter::VoStatus::kAccepted);
+    ASSERT_GE(row.node, 0);
+    ++attached;
+    const int64_t d = row.row.t_ns - ds.imu[g.node_imu[row.node]].t_ns;
+    EXPECT_GE(d, -period / 2 - 1) << "row " << r;
+    EXPECT_LE(d, merge + period / 2 + 1) << "row " << r;
+    const std::vector<int>& of_node = g.node_rows[row.node];
+    EXPECT_NE(std::find(of_node.begin(), of_node.end(), static_cast<int>(r)), of_node.end());
+  }
+  EXPECT_GT(attached, 40);
+  // Rows sorted by time, and node_rows lists exactly the attached rows.
+  for (size_t r = 1; r < g.rows.size(); ++r) EXPECT_LE(g.rows[r - 1].row.t_ns, g.rows[r].row.t_ns);
+  size_t listed = 0;
+  for (const std::vector<int>& rows : g.node_rows) listed += rows.size();
+  EXPECT_EQ(listed, static_cast<size_t>(attached));
+}
+
+TEST(SmootherGraph, RowsWithinTheMergeDistanceShareANode) {
+  io::AslDataset ds = ShortDataset(20.0, 2);
+  // Thermal rows 20 ms after the visible ones (within 50 ms) and a second visible stream copy
+  // 120 ms later (beyond): the first share the visible row's node, the others get their own.
+  ds.vo[1] = ds.vo[0];
+  for (io::VoMeasurement& m : ds.vo[1]) {
+    m.camera = 1;
+    m.t_ns += 20 * kMs;
+  }
+  std::vector<io::VoMeasurement> late = ds.vo[0];
+  for (io::VoMeasurement& m : late) m.t_ns += 120 * kMs;
+  ds.vo[0].insert(ds.vo[0].end(), late.begin(), late.end());
+  std::sort(ds.vo[0].begin(), ds.vo[0].end(),
+            [](const io::VoMeasurement& a, const io::VoMeasurement& b) { return a.t_ns < b.t_ns; });
+  const SmootherGraph g = BuildGraph(ds, ds.imu.front().t_ns, SmootherOptions());
+  int shared = 0, separate = 0;
+  for (size_t r = 0; r < g.rows.size(); ++r) {
+    const VoRow& row = g.rows[r];
+    if (row.node < 0) continue;
+    const int64_t d = row.row.t_ns - ds.imu[g.node_imu[row.node]].t_ns;
+    if (row.row.camera == 1) {
+      // 20 ms after a visible row: on that row's node.
+      EXPECT_NEAR(static_cast<double>(d), 20.0 * kMs, ImuPeriodNs(ds)) << "row " << r;
+      ++shared;
+    } else {
+      // Visible rows, at 0 and +120 ms: each on its own node at its nearest sample.
+      EXPECT_LE(std::abs(d), ImuPeriodNs(ds) / 2 + 1) << "row " << r;
+      ++separate;
+    }
+  }
+  EXPECT_GT(shared, 10);
+  EXPECT_GT(separate, 20);
+  // Nodes of VO rows are never closer than the merge distance.
+  for (size_t k = 1; k < g.node_imu.size(); ++k) {
+    if (g.node_rows[k].empty() || g.node_rows[k - 1].empty()) continue;
+    EXPECT_GT(ds.imu[g.node_imu[k]].t_ns - ds.imu[g.node_imu[k - 1]].t_ns, 50 * kMs);
+  }
+}
+
+TEST(SmootherGraph, RowsOfACameraWithoutSensorsSectionAreInvalid) {
+  io::AslDataset ds = ShortDataset(10.0, 1);
+  ds.sensors.cams[1].reset();
+  const SmootherGraph g = BuildGraph(ds, ds.imu.front().t_ns, SmootherOptions());
+  int thermal = 0;
+  for (const VoRow& row : g.rows) {
+    if (row.row.camera != 1) continue;
+    ++thermal;
+    EXPECT_EQ(row.status, filter::VoStatus::kRejectedInvalid);
+    EXPECT_EQ(row.node, -1);
+  }
+  EXPECT_GT(thermal, 0);
+}
+
+// A SmootherResult from the EKF's states at the nodes (no solve needed to check the record).
+TEST(SmootherGraph, RunRecordPassesThroughTheNodes) {
+  const io::AslDataset ds = ShortDataset(15.0, 3);
+  const filter::EkfRunResult ekf = filter::RunEkf(ds, filter::EkfRunOptions());
+  SmootherResult result;
+  result.name = "test smoother";
+  result.graph = BuildGraph(ds, ekf.states.front().state.t_ns, SmootherOptions());
+  result.rows = result.graph.rows;
+  const std::vector<NodeBlocks> blocks = InitialNodesFromEkf(ekf, ds, result.graph);
+  for (size_t k = 0; k < blocks.size(); ++k) {
+    filter::NavState s = blocks[k].State(ds.imu[result.graph.node_imu[k]].t_ns);
+    // Offsets a propagation alone would not produce, so that the record must bend to the nodes.
+    s.p_T_I += Eigen::Vector3d(0.01, -0.02, 0.005) * static_cast<double>(k % 3);
+    result.nodes.push_back(s);
+    Vector15d sigma = Vector15d::Constant(0.01 * (1.0 + static_cast<double>(k % 4)));
+    result.node_covariances.push_back(Matrix15d(sigma.cwiseAbs2().asDiagonal()));
+  }
+  const filter::EkfRunResult run = ToRunRecord(result, ds);
+  const SmootherGraph& g = result.graph;
+  EXPECT_EQ(run.filter_name, "test smoother");
+  ASSERT_EQ(run.states.size(), ds.imu.size() - g.node_imu.front());
+  for (size_t i = 0; i < run.states.size(); ++i)
+    ASSERT_EQ(run.states[i].state.t_ns, ds.imu[g.node_imu.front() + i].t_ns);
+  for (size_t k = 0; k < result.nodes.size(); ++k) {
+    const filter::EkfStateRecord& rec = run.states[g.node_imu[k] - g.node_imu.front()];
+    const filter::NavState& n = result.nodes[k];
+    EXPECT_LT((rec.state.p_T_I - n.p_T_I).norm(), 1e-9) << "node " << k;
+    EXPECT_LT((rec.state.v_T_I - n.v_T_I).norm(), 1e-9) << "node " << k;
+    EXPECT_LT((rec.state.R_T_I.transpose() * n.R_T_I - Eigen::Matrix3d::Identity()).norm(), 1e-9);
+    EXPECT_LT((rec.state.bias.b_g - n.bias.b_g).norm(), 1e-12);
+    EXPECT_LT((rec.sigma - result.node_covariances[k].diagonal().cwiseSqrt()).norm(), 1e-12);
+  }
+  // Between nodes the sigmas lie between the nodes' sigmas (linear interpolation).
+  for (size_t k = 0; k + 1 < result.nodes.size(); ++k) {
+    const double a = std::sqrt(result.node_covariances[k](0, 0));
+    const double b = std::sqrt(result.node_covariances[k + 1](0, 0));
+    for (size_t n = g.node_imu[k]; n < g.node_imu[k + 1]; ++n) {
+      const double s = run.states[n - g.node_imu.front()].sigma[0];
+      EXPECT_GE(s, std::min(a, b) - 1e-15);
+      EXPECT_LE(s, std::max(a, b) + 1e-15);
+    }
+  }
+  // The nodes' covariances are the NEES samples; one update per row.
+  ASSERT_EQ(run.covariances.size(), result.nodes.size());
+  EXPECT_EQ(run.updates.size(), result.rows.size());
+  EXPECT_EQ(run.counts.streams[0].rows + run.counts.streams[1].rows,
+            static_cast<int>(result.rows.size()));
+  EXPECT_EQ(run.counts.imu_before_init, static_cast<int>(g.node_imu.front()));
+}
+
+}  // namespace
+}  // namespace dualspec::smoother
