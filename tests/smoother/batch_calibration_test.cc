@@ -7,16 +7,20 @@
 // The issue asks for a time-offset sigma <= 5 ms; on the simulator's nominal run it is 5.9-6.3 ms
 // (seeds 1-10), and the errors agree with it (RMS 6.6 ms, worst 2.0 sigma). That sigma is what
 // the data holds under the model: the offset is seen only through the thermal camera's motion
-// (up to 0.75 m/s against 3-7 cm of isotropic position noise at 1 Hz, and the slow look-at
-// rotation against 6 mrad), so the bound checked here is 7 ms and docs/smoother.md says so.
+// (~100 rows at 1 Hz; RMS rate 0.096 rad/s against 6 mrad, ~90% of the information, and RMS
+// speed 0.17 m/s against 3-7 cm), and even with every state and T_I_C1 known the rows bound the
+// sigma at 5.8-6.2 ms (checked below: the marginal is within 5% of that bound). So the bound
+// checked here is 7 ms and docs/smoother.md says so.
 //
 // The dataset is edited in memory after the simulation (the simulator draws the rows at their true
 // times with the true T_I_C; what it writes to sensors.yaml and the row stamps are what a
 // miscalibrated rig would report), so no simulator option is needed.
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <cstdio>
+#include <memory>
 
 #include "estimation/filter/ekf_runner.h"
 #include "estimation/models/geometry/so3.h"
@@ -58,6 +62,34 @@ TEST(BatchCalibration, RecoversThermalTimeOffsetAndExtrinsic) {
         "[%+.3f %+.3f %+.3f] deg, sigma [%.3f %.3f %.3f] deg\n",
         seed, 1e3 * td, 1e3 * td_err, 1e3 * td_sigma, rot_err[0] / kDeg, rot_err[1] / kDeg,
         rot_err[2] / kDeg, rot_sigma[0] / kDeg, rot_sigma[1] / kDeg, rot_sigma[2] / kDeg);
+    // The information the thermal rows hold on td with every state and T_I_C1 known (the VO
+    // residual's td-derivative through the rotation w s and the position v s of the propagated
+    // state, at the solution): 1 / sqrt of it bounds td's sigma from below. The marginal sigma
+    // within a few percent of it means the correlations cost little and no information is lost.
+    double info_rot = 0.0, info_pos = 0.0;
+    std::array<double, kPoseSize> extrinsic;
+    SetPoseBlock(r.T_I_C[1], extrinsic.data());
+    for (size_t i = 0; i < r.rows.size(); ++i) {
+      if (r.rows[i].row.camera != 1 || r.rows[i].status != filter::VoStatus::kAccepted) continue;
+      NodeBlocks node;
+      node.Set(r.nodes[r.rows[i].node]);
+      std::unique_ptr<ceres::CostFunction> cost(
+          MakeVoResidual(ds, r.graph, static_cast<int>(i), node));
+      const double* blocks[] = {node.pose.data(), node.speed_bias.data(), extrinsic.data(), &td};
+      double residual[6], d_td[6];
+      double* jacobians[] = {nullptr, nullptr, nullptr, d_td};
+      ASSERT_TRUE(cost->Evaluate(blocks, residual, jacobians));
+      for (int k = 0; k < 3; ++k) {
+        info_rot += d_td[k] * d_td[k];
+        info_pos += d_td[3 + k] * d_td[3 + k];
+      }
+    }
+    const double td_bound =
+        1.0 / std::sqrt(info_rot + info_pos + 1.0 / std::pow(options.time_offset_sigma, 2));
+    std::printf("  seed %2d: td information rotation %.0f / position %.0f s^-2, bound %.2f ms\n",
+                seed, info_rot, info_pos, 1e3 * td_bound);
+    EXPECT_GE(td_sigma, td_bound * (1.0 - 1e-6)) << "seed " << seed;
+    EXPECT_LE(td_sigma, 1.05 * td_bound) << "seed " << seed;
     ASSERT_GT(td_sigma, 0.0);
     EXPECT_LE(std::abs(td_err), 3.0 * td_sigma) << "seed " << seed;
     EXPECT_LE(td_sigma, 7e-3) << "seed " << seed;
