@@ -9,11 +9,16 @@
 #include <utility>
 
 #include "estimation/filter/chi_square.h"
+#include "estimation/smoother/selected_inversion.h"
 
 namespace dualspec::smoother {
 namespace {
 
 using Clock = std::chrono::steady_clock;
+
+constexpr char kRankDeficient[] =
+    "the marginal covariances could not be computed (rank-deficient problem): sigma.csv and NEES "
+    "are left out";
 
 double SecondsSince(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
@@ -57,6 +62,7 @@ class BatchProblem {
     problem_->AddResidualBlock(MakeFirstStatePrior(nodes_[0], options_), nullptr,
                                nodes_[0].pose.data(), nodes_[0].speed_bias.data());
     imu_blocks_.assign(num_nodes > 0 ? num_nodes - 1 : 0, nullptr);
+    lin_bias_.resize(imu_blocks_.size());
     for (int k = 0; k + 1 < num_nodes; ++k) {
       AddImuResidual(k);
       const double dt = 1e-9 * static_cast<double>(dataset_.imu[graph_.node_imu[k + 1]].t_ns -
@@ -76,8 +82,17 @@ class BatchProblem {
           huber_.get(), n.pose.data(), n.speed_bias.data(), extrinsic_[c].data(), &time_offset_[c]);
       camera_used[c] = true;
     }
+    // The chain's natural elimination order, calibration last: the information is banded
+    // (arrowhead with calibration), so this order has no fill outside the band and border.
+    ordering_ = std::make_shared<ceres::ParameterBlockOrdering>();
+    for (int k = 0; k < num_nodes; ++k) {
+      ordering_->AddElementToGroup(nodes_[k].pose.data(), k);
+      ordering_->AddElementToGroup(nodes_[k].speed_bias.data(), k);
+    }
     for (int c = 0; c < io::kDatasetCameras; ++c) {
       if (!camera_used[c]) continue;
+      ordering_->AddElementToGroup(extrinsic_[c].data(), num_nodes);
+      ordering_->AddElementToGroup(&time_offset_[c], num_nodes);
       problem_->SetManifold(extrinsic_[c].data(), &pose_manifold_);
       if (options_.estimate_extrinsic[c]) {
         Vector6d sigma;
@@ -103,7 +118,8 @@ class BatchProblem {
 
   void AddImuResidual(int k) {
     if (imu_blocks_[k] != nullptr) problem_->RemoveResidualBlock(imu_blocks_[k]);
-    const PreintegratedImu pim = PreintegrateInterval(dataset_, graph_, k, BiasOf(nodes_[k]));
+    lin_bias_[k] = BiasOf(nodes_[k]);
+    const PreintegratedImu pim = PreintegrateInterval(dataset_, graph_, k, lin_bias_[k]);
     imu_blocks_[k] = problem_->AddResidualBlock(
         ImuPreintegrationResidual::Create(pim), nullptr, nodes_[k].pose.data(),
         nodes_[k].speed_bias.data(), nodes_[k + 1].pose.data(), nodes_[k + 1].speed_bias.data());
@@ -114,14 +130,30 @@ class BatchProblem {
     so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
     so.max_num_iterations = options_.max_iterations;
     so.num_threads = options_.num_threads;
-    so.function_tolerance = 1e-10;
+    so.function_tolerance = options_.function_tolerance;
     so.gradient_tolerance = 1e-12;
-    so.parameter_tolerance = 1e-10;
+    so.parameter_tolerance = options_.parameter_tolerance;
     so.logging_type = ceres::SILENT;
+    // Every pass starts near its optimum (the EKF's trajectory, then the previous solution), so
+    // an almost undamped Gauss-Newton step converges quadratically; the default radius (1e4)
+    // damped the chain's long-wavelength modes and took 8-9 linearly converging iterations.
+    so.initial_trust_region_radius = 1e10;
+    so.linear_solver_ordering = ordering_;
     ceres::Solver::Summary summary;
+    const Clock::time_point start = Clock::now();
     ceres::Solve(so, problem_.get(), &summary);
+    SolverPass pass;
+    pass.iterations = static_cast<int>(summary.iterations.size());
+    pass.total_s = SecondsSince(start);
+    pass.preprocessor_s = summary.preprocessor_time_in_seconds;
+    pass.linear_solver_s = summary.linear_solver_time_in_seconds;
+    pass.residual_s = summary.residual_evaluation_time_in_seconds;
+    pass.jacobian_s = summary.jacobian_evaluation_time_in_seconds;
+    pass.initial_cost = summary.initial_cost;
+    pass.final_cost = summary.final_cost;
+    result->timing.passes.push_back(pass);
     if (result->solver_iterations == 0) result->initial_cost = summary.initial_cost;
-    result->solver_iterations += static_cast<int>(summary.iterations.size());
+    result->solver_iterations += pass.iterations;
     result->final_cost = summary.final_cost;
     if (summary.termination_type == ceres::FAILURE)
       result->warnings.push_back("solver failed: " + summary.message);
@@ -157,13 +189,86 @@ class BatchProblem {
     return res.squaredNorm();
   }
 
-  void Relinearise() {
-    for (size_t k = 0; k < imu_blocks_.size(); ++k) AddImuResidual(static_cast<int>(k));
+  // Re-preintegrates the intervals whose first node's biases left the linearisation point by
+  // more than the thresholds; returns how many.
+  int Relinearise() {
+    int count = 0;
+    for (size_t k = 0; k < imu_blocks_.size(); ++k) {
+      const ImuBias b = BiasOf(nodes_[k]);
+      if ((b.b_g - lin_bias_[k].b_g).lpNorm<Eigen::Infinity>() <= options_.relinearise_gyro_bias &&
+          (b.b_a - lin_bias_[k].b_a).lpNorm<Eigen::Infinity>() <= options_.relinearise_accel_bias &&
+          (options_.relinearise_gyro_bias > 0.0 || options_.relinearise_accel_bias > 0.0))
+        continue;
+      AddImuResidual(static_cast<int>(k));
+      ++count;
+    }
+    return count;
   }
 
+  // Marginals by the selected inversion of the chain's information (selected_inversion.h), the
+  // estimated calibration as the arrowhead's global columns.
   bool Covariances(SmootherResult* result) {
+    if (options_.covariance_algorithm != CovarianceAlgorithm::kSelectedInversion)
+      return CeresCovariances(result);
+    ceres::Problem::EvaluateOptions eo;
+    for (NodeBlocks& n : nodes_) {
+      eo.parameter_blocks.push_back(n.pose.data());
+      eo.parameter_blocks.push_back(n.speed_bias.data());
+    }
+    // Held calibration blocks are left out of the list, so Evaluate treats them as constant.
+    std::array<int, io::kDatasetCameras> extrinsic_col = {-1, -1};
+    std::array<int, io::kDatasetCameras> offset_col = {-1, -1};
+    int num_global = 0;
+    for (int c = 0; c < io::kDatasetCameras; ++c) {
+      if (extrinsic_estimated_[c]) {
+        extrinsic_col[c] = num_global;
+        num_global += kPoseTangentSize;
+        eo.parameter_blocks.push_back(extrinsic_[c].data());
+      }
+      if (offset_estimated_[c]) {
+        offset_col[c] = num_global++;
+        eo.parameter_blocks.push_back(&time_offset_[c]);
+      }
+    }
+    eo.num_threads = options_.num_threads;
+    ceres::CRSMatrix jacobian;
+    const Clock::time_point start = Clock::now();
+    if (!problem_->Evaluate(eo, nullptr, nullptr, nullptr, &jacobian)) {
+      result->warnings.push_back(
+          "the Jacobian for the marginal covariances could not be evaluated");
+      return false;
+    }
+    result->timing.covariance_jacobian_s = SecondsSince(start);
+    ChainInformation info;
+    std::string error;
+    if (!ChainInformationFromJacobian(jacobian, static_cast<int>(nodes_.size()), num_global, &info,
+                                      &error)) {
+      result->warnings.push_back("marginal covariances: " + error);
+      return false;
+    }
+    ChainMarginals marginals;
+    if (!ChainMarginalCovariances(info, &marginals)) {
+      result->warnings.push_back(kRankDeficient);
+      return false;
+    }
+    result->node_covariances = std::move(marginals.node);
+    for (int c = 0; c < io::kDatasetCameras; ++c) {
+      if (extrinsic_col[c] >= 0)
+        result->T_I_C_covariance[c] = marginals.global.block<kPoseTangentSize, kPoseTangentSize>(
+            extrinsic_col[c], extrinsic_col[c]);
+      if (offset_col[c] >= 0)
+        result->time_offset_sigma_s[c] =
+            std::sqrt(std::max(marginals.global(offset_col[c], offset_col[c]), 0.0));
+    }
+    return true;
+  }
+
+  // The cross-check (SmootherOptions::covariance_algorithm).
+  bool CeresCovariances(SmootherResult* result) {
     ceres::Covariance::Options co;
-    co.algorithm_type = ceres::SPARSE_QR;
+    co.algorithm_type = options_.covariance_algorithm == CovarianceAlgorithm::kCeresDenseSvd
+                            ? ceres::DENSE_SVD
+                            : ceres::SPARSE_QR;
     co.num_threads = options_.num_threads;
     ceres::Covariance covariance(co);
     std::vector<std::pair<const double*, const double*>> blocks;
@@ -177,9 +282,7 @@ class BatchProblem {
       if (offset_estimated_[c]) blocks.emplace_back(&time_offset_[c], &time_offset_[c]);
     }
     if (!covariance.Compute(blocks, problem_.get())) {
-      result->warnings.push_back(
-          "the marginal covariances could not be computed (rank-deficient problem): sigma.csv "
-          "and NEES are left out");
+      result->warnings.push_back(kRankDeficient);
       return false;
     }
     result->node_covariances.resize(nodes_.size());
@@ -238,11 +341,13 @@ class BatchProblem {
   std::unique_ptr<ceres::HuberLoss> huber_;
   std::unique_ptr<ceres::Problem> problem_;
   double gate_ = 0.0;
+  std::shared_ptr<ceres::ParameterBlockOrdering> ordering_;
   std::array<std::array<double, kPoseSize>, io::kDatasetCameras> extrinsic_;
   std::array<double, io::kDatasetCameras> time_offset_ = {0.0, 0.0};
   std::array<bool, io::kDatasetCameras> extrinsic_estimated_ = {false, false};
   std::array<bool, io::kDatasetCameras> offset_estimated_ = {false, false};
   std::vector<ceres::ResidualBlockId> imu_blocks_;
+  std::vector<ImuBias> lin_bias_;  ///< linearisation point of each IMU residual
   std::vector<ceres::ResidualBlockId> vo_blocks_;
 };
 
@@ -268,12 +373,22 @@ SmootherResult RunBatchSmoother(const io::AslDataset& dataset, const filter::Ekf
 
   const Clock::time_point start = Clock::now();
   BatchProblem problem(dataset, std::move(graph), std::move(nodes), options);
+  result.timing.build_s = SecondsSince(start);
+  const auto reject = [&]() {
+    const Clock::time_point t = Clock::now();
+    const int removed = problem.RejectOutliers();
+    result.timing.passes.back().outliers_removed = removed;
+    result.timing.outliers_s += SecondsSince(t);
+    return removed;
+  };
   problem.Solve(&result);
-  problem.RejectOutliers();
-  problem.Relinearise();
+  reject();
+  const Clock::time_point relinearise_start = Clock::now();
+  result.timing.relinearised = problem.Relinearise();
+  result.timing.preintegration_s += SecondsSince(relinearise_start);
   problem.Solve(&result);
   // A second pass catches rows that only stand out once the first outliers are gone.
-  if (problem.RejectOutliers() > 0) problem.Solve(&result);
+  if (reject() > 0) problem.Solve(&result);
   result.solve_seconds = SecondsSince(start);
   if (options.compute_covariance) {
     const Clock::time_point cov_start = Clock::now();
