@@ -94,12 +94,9 @@ int Run() {
       return kExitBadInput;
     }
   }
-  if (set.board.IsSymmetricUnder180()) {
-    std::cerr << "warning: the " << set.board.cols << "x" << set.board.rows
-              << " board looks the same turned by 180 degrees, so its corner order may flip "
-                 "between views; use a board with an odd number of inner corners along exactly "
-                 "one side\n";
-  }
+  // A board that looks the same turned by 180 degrees: each view's order is checked against the
+  // robot motion (SolveHandEye reports the views it turned back).
+  input.symmetric_board_centre_K = calib::SymmetricBoardCentre(set.board);
   input.views = calib::ViewsFromDetections(observations, set.board);
 
   calib::HandEyeResult result;

@@ -11,6 +11,7 @@
 #include "apps/command.h"
 #include "apps/common_flags.h"
 #include "calib/handeye/simulation.h"
+#include "estimation/io/board.h"
 
 DEFINE_int32(sim_he_poses, 20, "number of robot poses (images per camera)");
 DEFINE_string(sim_he_thermal, "160x120", "thermal camera: 160x120, 80x60 or none");
@@ -21,6 +22,7 @@ DECLARE_double(sim_visible_noise);
 DECLARE_double(sim_visible_blur);
 DECLARE_double(sim_thermal_noise);
 DECLARE_string(setup);
+DECLARE_string(sim_board);
 
 namespace dualspec::app {
 namespace {
@@ -48,6 +50,7 @@ int Run() {
     return Usage("--sim_he_poses must be in [3, 10000]");
   calib::HandEyeSimulation sim =
       calib::DefaultHandEyeSimulation(setup, FLAGS_sim_he_poses, FLAGS_seed, thermal_width);
+  if (!FLAGS_sim_board.empty()) sim.set.board = io::ReadBoard(FLAGS_sim_board);  // InputError: 2
   sim.robot_rotation_sigma_deg = FLAGS_sim_he_robot_sigma_deg;
   sim.robot_translation_sigma_mm = FLAGS_sim_he_robot_sigma_mm;
   sim.set.sensors[0].noise_sigma = FLAGS_sim_visible_noise;
@@ -80,12 +83,14 @@ DUALSPEC_REGISTER_COMMAND(
     simulate_handeye, "simulate-handeye", "render a hand-eye set (rig on a robot) with truth",
     "dualspec simulate-handeye --out SET [--setup eye_in_hand|eye_to_hand] [--sim_he_poses 20]\n"
     "    [--sim_he_thermal 160x120|80x60|none] [--sim_he_robot_sigma_deg 0.02]\n"
-    "    [--sim_he_robot_sigma_mm 0.1] [--sim_visible_noise 2] [--seed 1]\n\n"
+    "    [--sim_he_robot_sigma_mm 0.1] [--sim_visible_noise 2] [--sim_board board.yaml] [--seed "
+    "1]\n\n"
     "Renders SET/visible/<stem>.png, SET/thermal/<stem>.png, SET/board.yaml and\n"
     "SET/robot_poses.csv (T_B_E as a noisy robot reports it), the input of `dualspec handeye`,\n"
     "and the truth in SET/truth/: handeye.yaml, robot_poses.csv, camchain.yaml, poses.csv.",
     {"out", "seed", "setup", "sim_he_poses", "sim_he_thermal", "sim_he_robot_sigma_deg",
-     "sim_he_robot_sigma_mm", "sim_visible_noise", "sim_visible_blur", "sim_thermal_noise"},
+     "sim_he_robot_sigma_mm", "sim_visible_noise", "sim_visible_blur", "sim_thermal_noise",
+     "sim_board"},
     [] { return Run(); });
 
 }  // namespace dualspec::app

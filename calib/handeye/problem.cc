@@ -17,6 +17,7 @@
 
 #include "calib/dualspec/residuals.h"
 #include "calib/handeye/residuals.h"
+#include "calib/handeye/turned_views.h"
 #include "estimation/models/camera/camera.h"
 #include "estimation/models/geometry/so3.h"
 
@@ -122,6 +123,7 @@ class HandEyeProblem {
     ValidateOptions();
     SetUpCameras();
     SelectViews();
+    if (input_.symmetric_board_centre_K) TurnBackTurnedViews();
     InitializeBoardPoses();
   }
 
@@ -300,6 +302,46 @@ class HandEyeProblem {
       why << ": add poses that turn the " << (eye_in_hand_ ? "flange" : "board") << " by 15-45 "
           << "degrees about at least two different axes, with the board in view";
       throw HandEyeInputError(why.str());
+    }
+  }
+
+  /// A symmetric board's views numbered from the other end get the other order (their points
+  /// turned by F, so that every view's K is the same frame).
+  void TurnBackTurnedViews() {
+    const SE3d F = HalfTurnAboutBoardCentre(*input_.symmetric_board_centre_K);
+    std::vector<SE3d> T_W_H, T_C0_K;
+    for (const ViewState& view : views_) {
+      const SE3d& T_B_E = stems_[view.stem].T_B_E_reported;
+      T_W_H.push_back(eye_in_hand_ ? T_B_E : T_B_E.inverse());
+      T_C0_K.push_back(view.camera == 0 ? view.T_C_K
+                                        : input_.rig.T_Ci_C0[1].inverse() * view.T_C_K);
+    }
+    const TurnedViews turned = FindTurnedViews(T_W_H, T_C0_K, F);
+    std::string undecided;
+    for (size_t v = 0; v < views_.size(); ++v) {
+      ViewState& view = views_[v];
+      HandEyeViewReport& report = result_.views[view_report_index_[v]];
+      if (turned.turned[v]) {
+        for (Eigen::Vector3d& p : view.points_K) p = F * p;
+        view.T_C_K = view.T_C_K * F;
+        report.turned_180 = true;
+      }
+      if (turned.undecided[v])
+        undecided += (undecided.empty() ? "" : ", ") + report.stem + " (" +
+                     (view.camera == 0 ? "visible" : "thermal") + ")";
+    }
+    result_.num_turned_views = turned.num_turned;
+    if (turned.num_turned > 0) {
+      result_.warnings.push_back(
+          std::to_string(turned.num_turned) + " of " + std::to_string(views_.size()) +
+          " views had the symmetric board's corners numbered from the other end and were turned "
+          "back to agree with the robot motion");
+    }
+    if (!undecided.empty()) {
+      result_.warnings.push_back(
+          "the corner order of " + undecided +
+          " could not be told from the robot motion (symmetric board); check their residuals, "
+          "or use a board with an odd number of inner corners along exactly one side");
     }
   }
 
@@ -648,6 +690,14 @@ bool ParseHandEyeSetup(const std::string& name, HandEyeSetup* setup) {
     return false;
   }
   return true;
+}
+
+std::optional<Eigen::Vector3d> SymmetricBoardCentre(const CheckerboardSpec& board) {
+  if (!board.IsSymmetricUnder180()) return std::nullopt;
+  const std::vector<Eigen::Vector3d> corners = board.CornersInBoard();
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  for (const Eigen::Vector3d& c : corners) sum += c;
+  return sum / static_cast<double>(corners.size());
 }
 
 std::vector<HandEyeView> ViewsFromDetections(const std::vector<BoardObservation>& observations,

@@ -7,6 +7,7 @@
 #include <Eigen/Core>
 #include <array>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -51,7 +52,14 @@ struct HandEyeInput {
   CameraRig rig;
   std::vector<io::RobotPose> robot_poses;  ///< T_B_E per stem, as the robot reports it
   std::vector<HandEyeView> views;
+  /// Set for a board that looks the same turned by 180 degrees (SymmetricBoardCentre): its
+  /// centre in K. Each view's corner order may then be the turned one; SolveHandEye finds those
+  /// views from the robot motion and turns them back (turned_views.h).
+  std::optional<Eigen::Vector3d> symmetric_board_centre_K;
 };
+
+/// The board's centre when it looks the same turned by 180 degrees, else nullopt.
+std::optional<Eigen::Vector3d> SymmetricBoardCentre(const CheckerboardSpec& board);
 
 struct HandEyeOptions {
   /// 1-sigma of the robot's pose reports (isotropic rotation, per-axis translation).
@@ -85,6 +93,7 @@ struct HandEyeViewReport {
   int num_points = 0;
   double rms_px = 0.0;  ///< of the final solution
   double max_px = 0.0;
+  bool turned_180 = false;  ///< its corner order was the turned one (symmetric board)
 };
 
 /// What happened to one robot pose.
@@ -139,6 +148,7 @@ struct HandEyeResult {
   double robot_rotation_rms_deg = 0.0;  ///< RMS robot correction
   double robot_translation_rms_mm = 0.0;
   int num_poses_used = 0;
+  int num_turned_views = 0;  ///< views turned back (symmetric board)
   int num_residuals = 0;
   int num_parameters = 0;
   double final_cost = 0.0;

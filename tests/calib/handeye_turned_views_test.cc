@@ -1,0 +1,132 @@
+// Symmetric boards in hand-eye (calib/handeye/turned_views.h): views whose corners were numbered
+// from the other end are found from the robot motion alone and turned back, so that SolveHandEye
+// gives the same answer as with consistent numbering.
+#include "calib/handeye/turned_views.h"
+
+#include <gtest/gtest.h>
+
+#include <random>
+#include <set>
+
+#include "calib/handeye/problem.h"
+#include "calib/handeye/simulation.h"
+
+namespace dualspec::calib {
+namespace {
+
+constexpr double kDeg = 3.14159265358979323846 / 180.0;
+
+HandEyeSimulation SymmetricBoardSimulation(HandEyeSetup setup, int thermal_width, uint64_t seed) {
+  HandEyeSimulation sim = DefaultHandEyeSimulation(setup, 20, seed, thermal_width);
+  sim.set.board = CheckerboardSpec{8, 6, 0.04};  // 8 + 6 even: looks the same turned by 180 deg
+  return sim;
+}
+
+// Renumbers the corners of every view in `turn` from the other end, as a detector may.
+void TurnViews(const std::set<int>& turn, const SE3d& F, HandEyeInput* input) {
+  for (int v : turn)
+    for (Eigen::Vector3d& p : input->views[v].points_K) p = F * p;
+}
+
+TEST(HalfTurnAboutBoardCentre, MapsTheBoardOntoItselfAndIsAnInvolution) {
+  const CheckerboardSpec board{8, 6, 0.04};
+  const std::optional<Eigen::Vector3d> centre = SymmetricBoardCentre(board);
+  ASSERT_TRUE(centre.has_value());
+  EXPECT_FALSE(SymmetricBoardCentre(CheckerboardSpec{9, 6, 0.04}).has_value());
+  const SE3d F = HalfTurnAboutBoardCentre(*centre);
+  EXPECT_LT(PoseDistance(F * F, SE3d()).second, 1e-15);
+  // Corner (c, r) lands on (cols - 1 - c, rows - 1 - r).
+  for (int r = 0; r < board.rows; ++r) {
+    for (int c = 0; c < board.cols; ++c) {
+      const Eigen::Vector3d turned = F * board.CornerInBoard(c, r);
+      EXPECT_LT((turned - board.CornerInBoard(board.cols - 1 - c, board.rows - 1 - r)).norm(),
+                1e-12);
+    }
+  }
+}
+
+TEST(FindTurnedViews, FindsExactlyTheTurnedViewsFromTheRobotMotion) {
+  for (HandEyeSetup setup : {HandEyeSetup::kEyeInHand, HandEyeSetup::kEyeToHand}) {
+    for (uint64_t seed = 1; seed <= 5; ++seed) {
+      const HandEyeSimulation sim = SymmetricBoardSimulation(setup, 0, seed);
+      const SE3d F = HalfTurnAboutBoardCentre(*SymmetricBoardCentre(sim.set.board));
+      const std::vector<SimulatedHandEyePose> poses = SampleHandEyePoses(sim);
+      std::mt19937_64 rng(seed);
+      std::vector<SE3d> T_W_H, T_C0_K;
+      std::vector<bool> truth;
+      for (const SimulatedHandEyePose& p : poses) {
+        const bool turn = std::bernoulli_distribution(0.35)(rng);
+        T_W_H.push_back(setup == HandEyeSetup::kEyeInHand ? p.T_B_E_reported
+                                                          : p.T_B_E_reported.inverse());
+        // The board pose PnP finds with the renumbered corners: T_C_K F.
+        T_C0_K.push_back(turn ? p.T_C0_K * F : p.T_C0_K);
+        truth.push_back(turn);
+      }
+      const TurnedViews found = FindTurnedViews(T_W_H, T_C0_K, F);
+      // Up to the global choice, which keeps the majority's order.
+      std::vector<bool> expected = truth;
+      if (2 * std::count(truth.begin(), truth.end(), true) > static_cast<int>(truth.size()))
+        expected.flip();
+      EXPECT_EQ(found.turned, expected) << ToString(setup) << " seed " << seed;
+      EXPECT_EQ(found.num_undecided, 0);
+      // Every view is decided by a wide margin: its wrong order mismatches most pairs.
+      for (double m : found.margin) EXPECT_GT(m, 100.0);
+    }
+  }
+}
+
+TEST(FindTurnedViews, TooFewViewsTurnNothing) {
+  const SE3d F = HalfTurnAboutBoardCentre(Eigen::Vector3d(0.14, 0.1, 0.0));
+  EXPECT_TRUE(FindTurnedViews({}, {}, F).turned.empty());
+  const TurnedViews one = FindTurnedViews({SE3d()}, {SE3d()}, F);
+  ASSERT_EQ(one.turned.size(), 1u);
+  EXPECT_FALSE(one.turned[0]);
+}
+
+// End to end, both cameras (each image numbered on its own) and both setups: with the board
+// marked symmetric, the turned views are turned back and the solution is the one of the
+// consistently numbered set; without, the solution is wrong.
+TEST(SolveHandEye, TurnsBackTheViewsOfASymmetricBoard) {
+  for (HandEyeSetup setup : {HandEyeSetup::kEyeInHand, HandEyeSetup::kEyeToHand}) {
+    SCOPED_TRACE(ToString(setup));
+    const HandEyeSimulation sim = SymmetricBoardSimulation(setup, 160, 3);
+    const std::optional<Eigen::Vector3d> centre = SymmetricBoardCentre(sim.set.board);
+    const SE3d F = HalfTurnAboutBoardCentre(*centre);
+    std::mt19937_64 rng(4);
+    HandEyeInput consistent = SyntheticHandEyeInput(sim, SampleHandEyePoses(sim), 0.15, &rng);
+    const HandEyeResult reference = SolveHandEye(consistent, {});
+
+    std::set<int> turn;
+    std::mt19937_64 pick(9);
+    for (size_t v = 0; v < consistent.views.size(); ++v)
+      if (std::bernoulli_distribution(0.3)(pick)) turn.insert(static_cast<int>(v));
+    ASSERT_GE(turn.size(), 5u);
+    HandEyeInput renumbered = consistent;
+    TurnViews(turn, F, &renumbered);
+    renumbered.symmetric_board_centre_K = centre;
+    const HandEyeResult r = SolveHandEye(renumbered, {});
+    EXPECT_EQ(r.num_turned_views, static_cast<int>(turn.size()));
+    for (size_t v = 0; v < r.views.size(); ++v)
+      EXPECT_EQ(r.views[v].turned_180, turn.count(static_cast<int>(v)) == 1) << "view " << v;
+    const auto [rotation, translation] = PoseDistance(r.camera0.T, reference.camera0.T);
+    EXPECT_LT(rotation, 1e-6 * kDeg);
+    EXPECT_LT(translation, 1e-9);
+    EXPECT_NEAR(r.rms_px[0], reference.rms_px[0], 1e-9);
+    ASSERT_FALSE(r.warnings.empty());
+
+    // Not told the board is symmetric: the renumbered views cannot be fitted.
+    renumbered.symmetric_board_centre_K.reset();
+    bool wrong = true;
+    try {
+      const HandEyeResult blind = SolveHandEye(renumbered, {});
+      wrong = blind.rms_px[0] > 10.0 * reference.rms_px[0] ||
+              PoseDistance(blind.camera0.T, sim.X).first > 1.0 * kDeg;
+    } catch (const HandEyeInputError&) {
+      // also an acceptable outcome: refused
+    }
+    EXPECT_TRUE(wrong);
+  }
+}
+
+}  // namespace
+}  // namespace dualspec::calib
