@@ -40,7 +40,9 @@ step "6. Real-time mode: error-state EKF (IMU as control input, both VO streams)
 
 step "7. Post-flight mode: sliding-window and batch Ceres smoothers, then the comparison report (EKF vs window vs batch)"
 "$tool" estimate --dataset "$out/nominal" --mode window --out "$out/nominal_window"
-"$tool" estimate --dataset "$out/nominal" --mode batch --out "$out/nominal_batch"
+# The batch smoother also estimates the thermal camera's T_I_C1 and time offset (simulated: 0 ms).
+"$tool" estimate --dataset "$out/nominal" --mode batch --out "$out/nominal_batch" \
+  --estimate_extrinsic cam1 --estimate_time_offset cam1
 "$tool" compare --dataset "$out/nominal" --out "$out/nominal_compare"
 
 step "8. A blinded spectrum: the washout scenario (visible blind at first, thermal fading later)"
