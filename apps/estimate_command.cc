@@ -49,50 +49,6 @@ int Usage(const std::string& problem) {
   return kExitUsage;
 }
 
-// "cam1" / "cam0,cam1" / "" -> which cameras; nullopt (with `problem` set) on anything else.
-std::optional<std::array<bool, io::kDatasetCameras>> ParseCameraList(const std::string& flag,
-                                                                     const std::string& value,
-                                                                     std::string* problem) {
-  std::array<bool, io::kDatasetCameras> cameras = {false, false};
-  size_t start = 0;
-  while (start < value.size()) {
-    const size_t comma = value.find(',', start);
-    const std::string name =
-        value.substr(start, comma == std::string::npos ? comma : comma - start);
-    bool known = false;
-    for (int c = 0; c < io::kDatasetCameras; ++c) {
-      if (name == "cam" + std::to_string(c)) cameras[c] = known = true;
-    }
-    if (!known) {
-      *problem = "--" + flag + ": unknown camera '" + name + "' (cam0 or cam1, comma-separated)";
-      return std::nullopt;
-    }
-    if (comma == std::string::npos) break;
-    start = comma + 1;
-  }
-  return cameras;
-}
-
-void PrintCalibration(const smoother::SmootherResult& result,
-                      const smoother::SmootherOptions& options) {
-  constexpr double kDeg = 180.0 / 3.14159265358979323846;
-  for (int c = 0; c < io::kDatasetCameras; ++c) {
-    if (options.estimate_extrinsic[c]) {
-      const Eigen::Vector3d p = result.T_I_C[c].translation();
-      const Eigen::Matrix<double, 6, 1> s =
-          result.T_I_C_covariance[c].diagonal().cwiseMax(0.0).cwiseSqrt();
-      std::printf(
-          "  T_I_C%d estimated: p [%.4f %.4f %.4f] m (1-sigma %.2f %.2f %.2f mm), rotation "
-          "1-sigma %.3f %.3f %.3f deg\n",
-          c, p.x(), p.y(), p.z(), 1e3 * s[3], 1e3 * s[4], 1e3 * s[5], kDeg * s[0], kDeg * s[1],
-          kDeg * s[2]);
-    }
-    if (options.estimate_time_offset[c])
-      std::printf("  time offset cam%d: %.2f ms (1-sigma %.2f ms), t_imu = t_cam + offset\n", c,
-                  1e3 * result.time_offset_s[c], 1e3 * result.time_offset_sigma_s[c]);
-  }
-}
-
 void PrintCounts(const filter::EkfRunResult& run, const io::AslDataset& ds) {
   const filter::EkfRunCounts& c = run.counts;
   std::printf(
@@ -146,12 +102,12 @@ int Run() {
     return Usage("--variant " + FLAGS_variant + " applies to --mode ekf only");
   smoother::SmootherOptions smoother_options;
   std::string problem;
-  const auto extrinsic = ParseCameraList("estimate_extrinsic", FLAGS_estimate_extrinsic, &problem);
-  if (!extrinsic) return Usage(problem);
-  const auto offset = ParseCameraList("estimate_time_offset", FLAGS_estimate_time_offset, &problem);
-  if (!offset) return Usage(problem);
-  smoother_options.estimate_extrinsic = *extrinsic;
-  smoother_options.estimate_time_offset = *offset;
+  if (!smoother::ParseCameraList(FLAGS_estimate_extrinsic, &smoother_options.estimate_extrinsic,
+                                 &problem))
+    return Usage("--estimate_extrinsic: " + problem);
+  if (!smoother::ParseCameraList(FLAGS_estimate_time_offset, &smoother_options.estimate_time_offset,
+                                 &problem))
+    return Usage("--estimate_time_offset: " + problem);
   const bool estimates_calibration =
       !FLAGS_estimate_extrinsic.empty() || !FLAGS_estimate_time_offset.empty();
   if (estimates_calibration && smoother_mode != smoother::SmootherMode::kBatch)
@@ -210,20 +166,55 @@ int Run() {
     const metrics::GroundTruthInterpolator gt(*dataset.ground_truth);
     metrics = filter::EvaluateRun(run, gt);
   }
-  // calibration.yaml first: a failure there leaves no trajectory that looks complete.
+  std::string calibration_yaml;
+  if (estimates_calibration) {
+    // A camera without sensors.yaml section or usable VO rows cannot be calibrated: say so
+    // rather than write its given values as estimates.
+    for (int c = 0; c < io::kDatasetCameras; ++c) {
+      const bool missing =
+          (smoother_options.estimate_extrinsic[c] && !smoothed->extrinsic_estimated[c]) ||
+          (smoother_options.estimate_time_offset[c] && !smoothed->time_offset_estimated[c]);
+      if (missing) {
+        std::cerr << "dualspec estimate: error: " << FLAGS_dataset << ": cam" << c
+                  << " cannot be calibrated: "
+                  << (dataset.sensors.cams[c] ? "vo" + std::to_string(c) + " has no usable rows"
+                                              : "sensors.yaml has no cam" + std::to_string(c))
+                  << ". Drop cam" << c << " from --estimate_extrinsic/--estimate_time_offset. "
+                  << "Nothing was written.\n";
+        return kExitBadInput;
+      }
+    }
+    calibration_yaml = smoother::FormatCalibrationYaml(*smoothed);
+  }
+  // WriteEkfOutputs checks the run before it writes anything; calibration.yaml is staged beside
+  // it first and renamed last, so that a failure leaves no new file behind.
+  const fs::path calibration_staged = out / ".calibration.yaml.staged";
   if (estimates_calibration) {
     fs::create_directories(out);
-    io::WriteFileAtomically(out / "calibration.yaml",
-                            smoother::FormatCalibrationYaml(*smoothed, *extrinsic, *offset));
+    io::WriteFileAtomically(calibration_staged, calibration_yaml);
   }
-  filter::WriteEkfOutputs(out, run, metrics ? &*metrics : nullptr);
+  try {
+    filter::WriteEkfOutputs(out, run, metrics ? &*metrics : nullptr);
+  } catch (...) {
+    fs::remove(calibration_staged, ec);
+    throw;
+  }
+  if (estimates_calibration) {
+    fs::rename(calibration_staged, out / "calibration.yaml", ec);
+    if (ec) {
+      fs::remove(calibration_staged, ec);
+      std::cerr << "dualspec estimate: error: cannot write " << (out / "calibration.yaml").string()
+                << ": " << ec.message() << "\n";
+      return kExitFailure;
+    }
+  }
 
   std::printf("%s: %s (--variant %s, --init %s) on %s\n", out.string().c_str(),
               run.filter_name.c_str(), FLAGS_variant.c_str(), FLAGS_init.c_str(),
               FLAGS_dataset.c_str());
   PrintCounts(run, dataset);
   if (metrics) PrintMetrics(*metrics);
-  if (estimates_calibration) PrintCalibration(*smoothed, smoother_options);
+  if (estimates_calibration) std::printf("%s", smoother::SummarizeCalibration(*smoothed).c_str());
   for (const std::string& w : run.warnings)
     std::cerr << "dualspec estimate: warning: " << w << "\n";
   if (run.counts.warnings > static_cast<int>(run.warnings.size()))

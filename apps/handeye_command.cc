@@ -94,9 +94,9 @@ int Run() {
       return kExitBadInput;
     }
   }
-  // A board that looks the same turned by 180 degrees: each view's order is checked against the
-  // robot motion (SolveHandEye reports the views it turned back).
-  input.symmetric_board_centre_K = calib::SymmetricBoardCentre(set.board);
+  // Views whose corner order may be the turned one (symmetric board, assumed thermal polarity)
+  // are checked against the robot motion; SolveHandEye reports those it turned back.
+  input.board_centre_K = calib::BoardCentre(set.board);
   input.views = calib::ViewsFromDetections(observations, set.board);
 
   calib::HandEyeResult result;

@@ -2,7 +2,7 @@
 """Plots the Allan deviation written by `dualspec imu-noise` (allan.csv) into a PNG.
 
 usage: plot_allan.py --csv OUT/allan.csv --out OUT/allan.png \
-           [--gyro N K B] [--accel N K B] [--quiet-if-no-matplotlib]
+           [--gyro N K B] [--accel N K B]
 
 One panel per sensor: the three axes' deviations with their 1-sigma band, the fitted model,
 the white-noise line N/sqrt(tau) (slope -1/2, read at tau = 1 s) and the random-walk line
@@ -68,11 +68,8 @@ def main():
     parser.add_argument("--out", required=True)
     parser.add_argument("--gyro", nargs=3, type=float, metavar=("N", "K", "B"))
     parser.add_argument("--accel", nargs=3, type=float, metavar=("N", "K", "B"))
-    parser.add_argument("--quiet-if-no-matplotlib", action="store_true",
-                        help="exit 3 without a message when matplotlib is missing (the caller "
-                        "tries another interpreter and reports)")
     args = parser.parse_args()
-    plt = import_pyplot("plot_allan.py", quiet=args.quiet_if_no_matplotlib)
+    plt = import_pyplot("plot_allan.py")
     try:
         rows = read_table(args.csv)
     except (OSError, ValueError) as error:

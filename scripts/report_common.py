@@ -15,18 +15,17 @@ BAD_INPUT = 2
 NO_MATPLOTLIB = 3
 
 
-def import_pyplot(script, quiet=False):
-    """matplotlib.pyplot on the Agg backend; exits NO_MATPLOTLIB (with a hint unless quiet, when
-    the caller tries another interpreter) if matplotlib is missing."""
+def import_pyplot(script):
+    """matplotlib.pyplot on the Agg backend; exits NO_MATPLOTLIB with a hint if matplotlib is
+    missing."""
     try:
         import matplotlib
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError as error:  # Debian: apt-get install python3-matplotlib
-        if not quiet:
-            print(f"{script}: matplotlib is not available ({error}); install python3-matplotlib",
-                  file=sys.stderr)
+        print(f"{script}: matplotlib is not available ({error}); install python3-matplotlib",
+              file=sys.stderr)
         sys.exit(NO_MATPLOTLIB)
     return plt
 

@@ -44,7 +44,7 @@ inline std::string ReadText(const std::filesystem::path& file) {
   return text.str();
 }
 
-/// Non-overlapping-start occurrences of `what` in `text`.
+/// Occurrences of `what` in `text` (overlapping ones counted).
 inline int CountOf(const std::string& text, const std::string& what) {
   int n = 0;
   for (size_t at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) ++n;

@@ -493,7 +493,6 @@ CornerModelFit FitOnce(const Problem& problem, const CornerWindow& window,
   } else if (!(std::abs((*x)[kContrast]) >
                std::max(3.0 * std::sqrt(s2), 1e-9 * std::max(1.0, std::abs((*x)[kLevel]))))) {
     // The floor keeps a noiseless uniform patch (s2 = 0, contrast 0) from passing.
-
     fit.failure = "no contrast";
   } else {
     fit.ok = true;

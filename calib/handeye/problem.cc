@@ -123,7 +123,7 @@ class HandEyeProblem {
     ValidateOptions();
     SetUpCameras();
     SelectViews();
-    if (input_.symmetric_board_centre_K) TurnBackTurnedViews();
+    if (input_.board_centre_K) TurnBackTurnedViews();
     InitializeBoardPoses();
   }
 
@@ -308,7 +308,10 @@ class HandEyeProblem {
   /// A symmetric board's views numbered from the other end get the other order (their points
   /// turned by F, so that every view's K is the same frame).
   void TurnBackTurnedViews() {
-    const SE3d F = HalfTurnAboutBoardCentre(*input_.symmetric_board_centre_K);
+    std::vector<bool> may_turn;
+    for (const ViewState& view : views_) may_turn.push_back(input_.views[view.input].may_be_turned);
+    if (std::find(may_turn.begin(), may_turn.end(), true) == may_turn.end()) return;
+    const SE3d F = HalfTurnAboutBoardCentre(*input_.board_centre_K);
     std::vector<SE3d> T_W_H, T_C0_K;
     for (const ViewState& view : views_) {
       const SE3d& T_B_E = stems_[view.stem].T_B_E_reported;
@@ -316,8 +319,8 @@ class HandEyeProblem {
       T_C0_K.push_back(view.camera == 0 ? view.T_C_K
                                         : input_.rig.T_Ci_C0[1].inverse() * view.T_C_K);
     }
-    const TurnedViews turned = FindTurnedViews(T_W_H, T_C0_K, F);
-    std::string undecided;
+    const TurnedViews turned = FindTurnedViews(T_W_H, T_C0_K, F, may_turn);
+    std::string undecided, turned_names;
     for (size_t v = 0; v < views_.size(); ++v) {
       ViewState& view = views_[v];
       HandEyeViewReport& report = result_.views[view_report_index_[v]];
@@ -325,6 +328,8 @@ class HandEyeProblem {
         for (Eigen::Vector3d& p : view.points_K) p = F * p;
         view.T_C_K = view.T_C_K * F;
         report.turned_180 = true;
+        turned_names += (turned_names.empty() ? "" : ", ") + report.stem + " (" +
+                        (view.camera == 0 ? "visible" : "thermal") + ")";
       }
       if (turned.undecided[v])
         undecided += (undecided.empty() ? "" : ", ") + report.stem + " (" +
@@ -334,14 +339,15 @@ class HandEyeProblem {
     if (turned.num_turned > 0) {
       result_.warnings.push_back(
           std::to_string(turned.num_turned) + " of " + std::to_string(views_.size()) +
-          " views had the symmetric board's corners numbered from the other end and were turned "
-          "back to agree with the robot motion");
+          " views had the board's corners numbered from the other end and were turned back to "
+          "agree with the robot motion: " +
+          turned_names);
     }
     if (!undecided.empty()) {
       result_.warnings.push_back(
           "the corner order of " + undecided +
-          " could not be told from the robot motion (symmetric board); check their residuals, "
-          "or use a board with an odd number of inner corners along exactly one side");
+          " could not be told from the robot motion; check their residuals, or use a board with "
+          "an odd number of inner corners along exactly one side and give the thermal polarity");
     }
   }
 
@@ -692,8 +698,7 @@ bool ParseHandEyeSetup(const std::string& name, HandEyeSetup* setup) {
   return true;
 }
 
-std::optional<Eigen::Vector3d> SymmetricBoardCentre(const CheckerboardSpec& board) {
-  if (!board.IsSymmetricUnder180()) return std::nullopt;
+Eigen::Vector3d BoardCentre(const CheckerboardSpec& board) {
   const std::vector<Eigen::Vector3d> corners = board.CornersInBoard();
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
   for (const Eigen::Vector3d& c : corners) sum += c;
@@ -715,6 +720,7 @@ std::vector<HandEyeView> ViewsFromDetections(const std::vector<BoardObservation>
       view.reason = std::to_string(obs.corners.size()) + " corners, the board has " +
                     std::to_string(corners_K.size()) + ": wrong board size?";
     } else {
+      view.may_be_turned = obs.ambiguous_180;
       for (size_t k = 0; k < obs.corners.size(); ++k) {
         if (!obs.corners[k].allFinite()) continue;
         view.points_K.push_back(corners_K[k]);

@@ -39,6 +39,9 @@ struct HandEyeView {
   std::vector<double> sigma_px;  ///< per point; empty: HandEyeOptions::default_corner_sigma_px
   /// Why the image cannot be used (from detection); non-empty views are reported and skipped.
   std::string reason;
+  /// Its corner order may be the 180-degree-turned one (BoardObservation::ambiguous_180: a
+  /// symmetric board, or a colour order that rests on an assumed polarity).
+  bool may_be_turned = false;
 };
 
 /// Views from checkerboard detections (missing corners left out; not-found images keep their
@@ -52,14 +55,14 @@ struct HandEyeInput {
   CameraRig rig;
   std::vector<io::RobotPose> robot_poses;  ///< T_B_E per stem, as the robot reports it
   std::vector<HandEyeView> views;
-  /// Set for a board that looks the same turned by 180 degrees (SymmetricBoardCentre): its
-  /// centre in K. Each view's corner order may then be the turned one; SolveHandEye finds those
-  /// views from the robot motion and turns them back (turned_views.h).
-  std::optional<Eigen::Vector3d> symmetric_board_centre_K;
+  /// The centre of the board's corner lattice in K (BoardCentre). With it, SolveHandEye finds
+  /// the views (HandEyeView::may_be_turned) whose corners were numbered from the other end from
+  /// the robot motion and turns them back (turned_views.h); without, orders are taken as given.
+  std::optional<Eigen::Vector3d> board_centre_K;
 };
 
-/// The board's centre when it looks the same turned by 180 degrees, else nullopt.
-std::optional<Eigen::Vector3d> SymmetricBoardCentre(const CheckerboardSpec& board);
+/// The centre of the board's inner-corner lattice, about which a half turn maps it onto itself.
+Eigen::Vector3d BoardCentre(const CheckerboardSpec& board);
 
 struct HandEyeOptions {
   /// 1-sigma of the robot's pose reports (isotropic rotation, per-axis translation).

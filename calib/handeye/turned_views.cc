@@ -35,8 +35,14 @@ SE3d HalfTurnAboutBoardCentre(const Eigen::Vector3d& centre_K) {
 }
 
 TurnedViews FindTurnedViews(const std::vector<SE3d>& T_W_H, const std::vector<SE3d>& T_C0_K,
-                            const SE3d& F, const TurnedViewOptions& options) {
+                            const SE3d& F, const std::vector<bool>& may_turn,
+                            const TurnedViewOptions& options) {
   const int n = static_cast<int>(std::min(T_W_H.size(), T_C0_K.size()));
+  const auto can_turn = [&](int v) {
+    return may_turn.empty() || (v < static_cast<int>(may_turn.size()) && may_turn[v]);
+  };
+  int num_fixed = 0;
+  for (int v = 0; v < n; ++v) num_fixed += can_turn(v) ? 0 : 1;
   TurnedViews out;
   out.turned.assign(n, false);
   out.margin.assign(n, 0.0);
@@ -81,8 +87,20 @@ TurnedViews FindTurnedViews(const std::vector<SE3d>& T_W_H, const std::vector<SE
     std::vector<bool> t(n, false);
     for (int j = 0; j < n; ++j)
       if (j != r) t[j] = cost[1][r * n + j] < cost[0][r * n + j];
+    if (num_fixed > 0) {
+      // Relative to the views that keep their order: turn all if most of those came out turned,
+      // then hold them.
+      int fixed_turned = 0;
+      for (int v = 0; v < n; ++v) fixed_turned += !can_turn(v) && t[v] ? 1 : 0;
+      if (2 * fixed_turned > num_fixed) t.flip();
+      for (int v = 0; v < n; ++v)
+        if (!can_turn(v)) t[v] = false;
+    }
     const double sum = total(t);
-    if (best.empty() || sum < best_total) best = t, best_total = sum;
+    if (best.empty() || sum < best_total) {
+      best = t;
+      best_total = sum;
+    }
   }
   // Then single-view changes while they lower the total.
   const auto change_cost = [&](const std::vector<bool>& t, int v) {
@@ -96,7 +114,7 @@ TurnedViews FindTurnedViews(const std::vector<SE3d>& T_W_H, const std::vector<SE
   for (int sweep = 0; sweep < 20; ++sweep) {
     bool changed = false;
     for (int v = 0; v < n; ++v) {
-      if (change_cost(best, v) < -1e-12) {
+      if (can_turn(v) && change_cost(best, v) < -1e-12) {
         best[v] = !best[v];
         changed = true;
       }
@@ -104,11 +122,11 @@ TurnedViews FindTurnedViews(const std::vector<SE3d>& T_W_H, const std::vector<SE
     if (!changed) break;
   }
   // The global half turn is a free choice of K: keep the detector's order where most views are.
-  if (2 * std::count(best.begin(), best.end(), true) > n) best.flip();
+  if (num_fixed == 0 && 2 * std::count(best.begin(), best.end(), true) > n) best.flip();
   out.turned = best;
   for (int v = 0; v < n; ++v) {
     out.margin[v] = change_cost(best, v);
-    out.undecided[v] = out.margin[v] < options.min_margin;
+    out.undecided[v] = can_turn(v) && out.margin[v] < options.min_margin;
     out.num_turned += best[v] ? 1 : 0;
     out.num_undecided += out.undecided[v] ? 1 : 0;
   }

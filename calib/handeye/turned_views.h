@@ -42,9 +42,12 @@ struct TurnedViews {
 
 /// Per view v (any camera, several views may share a robot pose): T_W_H[v] the hand pose of its
 /// robot pose (as in closed_form.h) and T_C0_K[v] its board pose in camera 0 (PnP with the
-/// detector's order). Chooses the orders that make all view pairs agree, up to the global choice,
-/// which keeps the majority of the detector's orders. Fewer than 2 views: nothing turned.
+/// detector's order); may_turn[v] whether its order can be the turned one (empty: every view).
+/// Chooses the orders that make all view pairs agree. The views that cannot turn fix the global
+/// choice; when all can, it keeps the majority of the detector's orders. Fewer than 2 views:
+/// nothing turned.
 TurnedViews FindTurnedViews(const std::vector<SE3d>& T_W_H, const std::vector<SE3d>& T_C0_K,
-                            const SE3d& F, const TurnedViewOptions& options = {});
+                            const SE3d& F, const std::vector<bool>& may_turn = {},
+                            const TurnedViewOptions& options = {});
 
 }  // namespace dualspec::calib

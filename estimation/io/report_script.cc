@@ -56,7 +56,7 @@ std::string ShellQuote(const std::string& text) {
 }
 
 fs::path FindReportScript(const std::string& name) {
-  if (const char* env = std::getenv("DUALSPEC_REPORT_SCRIPT_DIR")) {
+  if (const char* env = std::getenv("DUALSPEC_REPORT_SCRIPT_DIR"); env != nullptr && *env != '\0') {
     const fs::path candidate = fs::path(env) / name;
     if (fs::is_regular_file(candidate)) return candidate;
   }

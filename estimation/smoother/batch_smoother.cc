@@ -260,6 +260,7 @@ class BatchProblem {
         result->time_offset_sigma_s[c] =
             std::sqrt(std::max(marginals.global(offset_col[c], offset_col[c]), 0.0));
     }
+    result->calibration_sigma_available = true;
     return true;
   }
 
@@ -314,6 +315,7 @@ class BatchProblem {
         result->time_offset_sigma_s[c] = std::sqrt(std::max(v, 0.0));
       }
     }
+    result->calibration_sigma_available = true;
     return true;
   }
 
@@ -328,6 +330,8 @@ class BatchProblem {
     for (int c = 0; c < io::kDatasetCameras; ++c) {
       result->T_I_C[c] = PoseFromBlock(extrinsic_[c].data());
       result->time_offset_s[c] = time_offset_[c];
+      result->extrinsic_estimated[c] = extrinsic_estimated_[c];
+      result->time_offset_estimated[c] = offset_estimated_[c];
     }
   }
 

@@ -121,8 +121,15 @@ bool ChainMarginalCovariances(const ChainInformation& info, ChainMarginals* marg
     marginals->node[k].noalias() =
         s_inv[k] + gain[k] * marginals->node[k + 1] * gain[k].transpose();
 
+  // Covariances leave symmetric (rounding in the products above is not).
+  const auto symmetrise = [marginals] {
+    for (Matrix15d& P : marginals->node) P = (0.5 * (P + P.transpose())).eval();
+    if (marginals->global.size() > 0)
+      marginals->global = (0.5 * (marginals->global + marginals->global.transpose())).eval();
+  };
   if (m == 0) {
     marginals->global.resize(0, 0);
+    symmetrise();
     return true;
   }
   // X = A^-1 C through A = L diag(S) L^T, L_k+1,k = G_k^T.
@@ -140,6 +147,7 @@ bool ChainMarginalCovariances(const ChainInformation& info, ChainMarginals* marg
   marginals->global = llt.solve(GlobalMatrix::Identity(m, m));
   for (int k = 0; k < n; ++k)
     marginals->node[k].noalias() += x[k] * marginals->global * x[k].transpose();
+  symmetrise();
   return true;
 }
 

@@ -311,29 +311,106 @@ filter::EkfRunResult ToRunRecord(const SmootherResult& result, const io::AslData
   return run;
 }
 
-std::string FormatCalibrationYaml(const SmootherResult& result,
-                                  const std::array<bool, io::kDatasetCameras>& estimated_extrinsic,
-                                  const std::array<bool, io::kDatasetCameras>& estimated_offset) {
+namespace {
+
+// 1-sigmas of camera c's calibration: [rotation rad x3, position m x3, time offset s]; zero for
+// what was held, NaN for what was estimated without a covariance.
+Eigen::Matrix<double, 7, 1> CalibrationSigmas(const SmootherResult& r, int c) {
+  Eigen::Matrix<double, 7, 1> s = Eigen::Matrix<double, 7, 1>::Zero();
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  if (r.extrinsic_estimated[c]) {
+    s.head<6>() = r.calibration_sigma_available
+                      ? Vector6d(r.T_I_C_covariance[c].diagonal().cwiseMax(0.0).cwiseSqrt())
+                      : Vector6d::Constant(nan);
+  }
+  if (r.time_offset_estimated[c])
+    s[6] = r.calibration_sigma_available ? r.time_offset_sigma_s[c] : nan;
+  return s;
+}
+
+std::string YamlNumber(double v) {
+  if (std::isnan(v)) return ".nan";
+  std::ostringstream out;
+  out.precision(9);
+  out << v;
+  return out.str();
+}
+
+}  // namespace
+
+std::string FormatCalibrationYaml(const SmootherResult& result) {
   std::ostringstream out;
   out.precision(9);
   out << "# " << result.name
       << ": camera-IMU calibration as used (estimated: with 1-sigma; otherwise sensors.yaml)\n";
   for (int c = 0; c < io::kDatasetCameras; ++c) {
+    const Eigen::Matrix<double, 7, 1> s = CalibrationSigmas(result, c);
     out << "cam" << c << ":\n";
-    out << "  T_imu_cam_estimated: " << (estimated_extrinsic[c] ? "true" : "false") << "\n";
+    out << "  T_imu_cam_estimated: " << (result.extrinsic_estimated[c] ? "true" : "false") << "\n";
     out << "  T_imu_cam:\n";
     const Eigen::Matrix4d M = result.T_I_C[c].Matrix();
     for (int i = 0; i < 4; ++i)
       out << "  - [" << M(i, 0) << ", " << M(i, 1) << ", " << M(i, 2) << ", " << M(i, 3) << "]\n";
-    const Vector6d s = result.T_I_C_covariance[c].diagonal().cwiseMax(0.0).cwiseSqrt();
-    out << "  sigma_rotation_rad: [" << s[0] << ", " << s[1] << ", " << s[2] << "]\n";
-    out << "  sigma_position_m: [" << s[3] << ", " << s[4] << ", " << s[5] << "]\n";
-    out << "  time_offset_estimated: " << (estimated_offset[c] ? "true" : "false") << "\n";
+    out << "  sigma_rotation_rad: [" << YamlNumber(s[0]) << ", " << YamlNumber(s[1]) << ", "
+        << YamlNumber(s[2]) << "]\n";
+    out << "  sigma_position_m: [" << YamlNumber(s[3]) << ", " << YamlNumber(s[4]) << ", "
+        << YamlNumber(s[5]) << "]\n";
+    out << "  time_offset_estimated: " << (result.time_offset_estimated[c] ? "true" : "false")
+        << "\n";
     out << "  timeshift_cam_imu_s: " << result.time_offset_s[c]
         << "  # t_imu = t_cam + timeshift\n";
-    out << "  timeshift_sigma_s: " << result.time_offset_sigma_s[c] << "\n";
+    out << "  timeshift_sigma_s: " << YamlNumber(s[6]) << "\n";
   }
   return out.str();
+}
+
+std::string SummarizeCalibration(const SmootherResult& result) {
+  constexpr double kDeg = 180.0 / 3.14159265358979323846;
+  std::string text;
+  char line[256];
+  for (int c = 0; c < io::kDatasetCameras; ++c) {
+    const Eigen::Matrix<double, 7, 1> s = CalibrationSigmas(result, c);
+    if (result.extrinsic_estimated[c]) {
+      const Eigen::Vector3d p = result.T_I_C[c].translation();
+      std::snprintf(line, sizeof(line),
+                    "  T_I_C%d estimated: p [%.4f %.4f %.4f] m (1-sigma %.2f %.2f %.2f mm), "
+                    "rotation 1-sigma %.3f %.3f %.3f deg\n",
+                    c, p.x(), p.y(), p.z(), 1e3 * s[3], 1e3 * s[4], 1e3 * s[5], kDeg * s[0],
+                    kDeg * s[1], kDeg * s[2]);
+      text += line;
+    }
+    if (result.time_offset_estimated[c]) {
+      std::snprintf(line, sizeof(line),
+                    "  time offset cam%d: %.2f ms (1-sigma %.2f ms), t_imu = t_cam + offset\n", c,
+                    1e3 * result.time_offset_s[c], 1e3 * s[6]);
+      text += line;
+    }
+  }
+  if (!text.empty() && !result.calibration_sigma_available)
+    text += "  (no 1-sigma: the marginal covariances were not computed; see the warnings)\n";
+  return text;
+}
+
+bool ParseCameraList(const std::string& text, std::array<bool, io::kDatasetCameras>* cameras,
+                     std::string* problem) {
+  cameras->fill(false);
+  if (text.empty()) return true;
+  size_t start = 0;
+  while (true) {
+    const size_t comma = text.find(',', start);
+    const std::string name =
+        text.substr(start, comma == std::string::npos ? std::string::npos : comma - start);
+    bool known = false;
+    for (int c = 0; c < io::kDatasetCameras; ++c) {
+      if (name == "cam" + std::to_string(c)) (*cameras)[c] = known = true;
+    }
+    if (!known) {
+      *problem = "unknown camera '" + name + "' (cam0 or cam1, comma-separated)";
+      return false;
+    }
+    if (comma == std::string::npos) return true;
+    start = comma + 1;
+  }
 }
 
 }  // namespace dualspec::smoother

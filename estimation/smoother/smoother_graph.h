@@ -153,6 +153,12 @@ struct SmootherResult {
   std::array<Matrix6d, io::kDatasetCameras> T_I_C_covariance;  ///< zero when not estimated
   std::array<double, io::kDatasetCameras> time_offset_s = {0.0, 0.0};
   std::array<double, io::kDatasetCameras> time_offset_sigma_s = {0.0, 0.0};
+  /// What the run estimated (requested in SmootherOptions and the camera had VO rows).
+  std::array<bool, io::kDatasetCameras> extrinsic_estimated = {false, false};
+  std::array<bool, io::kDatasetCameras> time_offset_estimated = {false, false};
+  /// The sigmas of the estimated calibration were computed (false: the covariances failed or
+  /// were not asked for).
+  bool calibration_sigma_available = false;
   int solver_iterations = 0;
   double initial_cost = 0.0;
   double final_cost = 0.0;
@@ -169,9 +175,16 @@ struct SmootherResult {
 /// and one update record per VO row (accepted / rejected_gate with its chi-square as NIS).
 filter::EkfRunResult ToRunRecord(const SmootherResult& result, const io::AslDataset& dataset);
 
-/// calibration.yaml: the T_I_C and time offsets of the run with their sigmas.
-std::string FormatCalibrationYaml(const SmootherResult& result,
-                                  const std::array<bool, io::kDatasetCameras>& estimated_extrinsic,
-                                  const std::array<bool, io::kDatasetCameras>& estimated_offset);
+/// calibration.yaml (docs/smoother.md): per camera T_I_C and the time offset as the run used
+/// them, whether each was estimated, and the 1-sigmas of the estimated ones (.nan when
+/// unavailable).
+std::string FormatCalibrationYaml(const SmootherResult& result);
+
+/// The estimated calibration for the command line, a line per estimate; empty when none.
+std::string SummarizeCalibration(const SmootherResult& result);
+
+/// "cam1", "cam0,cam1" or "" into which cameras; false with `problem` set for anything else.
+bool ParseCameraList(const std::string& text, std::array<bool, io::kDatasetCameras>* cameras,
+                     std::string* problem);
 
 }  // namespace dualspec::smoother

@@ -252,6 +252,24 @@ TEST(EstimateCommand, WrongCommandLinesExit64) {
   EXPECT_TRUE(DirEmptyOrAbsent(out));
 }
 
+// A camera without VO rows cannot be calibrated: refused, nothing written (no calibration.yaml
+// claiming sensors.yaml's values as estimates).
+TEST(EstimateCommand, CalibratingACameraWithoutRowsIsRefused) {
+  const fs::path root = testing::ScratchDir("no_thermal");
+  testing::SyntheticConfig c;
+  c.duration_s = 12.0;
+  c.vo_enabled = {true, false};
+  const fs::path ds = root / "ds";
+  io::WriteAslDataset(ds, testing::MakeSyntheticData(c).dataset);
+  const fs::path out = root / "out";
+  const ToolRun run = RunTool("estimate --dataset=" + ds.string() +
+                                  " --mode=batch --estimate_time_offset=cam1 --out=" + out.string(),
+                              root / "log.txt");
+  EXPECT_EQ(run.exit_code, 2) << run.output;
+  EXPECT_NE(run.output.find("cam1 cannot be calibrated"), std::string::npos) << run.output;
+  EXPECT_TRUE(DirEmptyOrAbsent(out));
+}
+
 // A thermal stream stamped 40 ms late: `--mode batch --estimate_time_offset cam1` finds the
 // offset (t_imu = t_cam + td, so td = -40 ms) within 3 sigma and writes it to calibration.yaml.
 TEST(EstimateCommand, BatchEstimatesTheThermalTimeOffsetIntoCalibrationYaml) {

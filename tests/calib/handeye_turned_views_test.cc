@@ -28,19 +28,18 @@ void TurnViews(const std::set<int>& turn, const SE3d& F, HandEyeInput* input) {
     for (Eigen::Vector3d& p : input->views[v].points_K) p = F * p;
 }
 
-TEST(HalfTurnAboutBoardCentre, MapsTheBoardOntoItselfAndIsAnInvolution) {
-  const CheckerboardSpec board{8, 6, 0.04};
-  const std::optional<Eigen::Vector3d> centre = SymmetricBoardCentre(board);
-  ASSERT_TRUE(centre.has_value());
-  EXPECT_FALSE(SymmetricBoardCentre(CheckerboardSpec{9, 6, 0.04}).has_value());
-  const SE3d F = HalfTurnAboutBoardCentre(*centre);
-  EXPECT_LT(PoseDistance(F * F, SE3d()).second, 1e-15);
-  // Corner (c, r) lands on (cols - 1 - c, rows - 1 - r).
-  for (int r = 0; r < board.rows; ++r) {
-    for (int c = 0; c < board.cols; ++c) {
-      const Eigen::Vector3d turned = F * board.CornerInBoard(c, r);
-      EXPECT_LT((turned - board.CornerInBoard(board.cols - 1 - c, board.rows - 1 - r)).norm(),
-                1e-12);
+TEST(HalfTurnAboutBoardCentre, MapsTheCornerLatticeOntoItselfAndIsAnInvolution) {
+  for (const CheckerboardSpec& board :
+       {CheckerboardSpec{8, 6, 0.04}, CheckerboardSpec{9, 6, 0.03}}) {
+    const SE3d F = HalfTurnAboutBoardCentre(BoardCentre(board));
+    EXPECT_LT(PoseDistance(F * F, SE3d()).second, 1e-15);
+    // Corner (c, r) lands on (cols - 1 - c, rows - 1 - r).
+    for (int r = 0; r < board.rows; ++r) {
+      for (int c = 0; c < board.cols; ++c) {
+        const Eigen::Vector3d turned = F * board.CornerInBoard(c, r);
+        EXPECT_LT((turned - board.CornerInBoard(board.cols - 1 - c, board.rows - 1 - r)).norm(),
+                  1e-12);
+      }
     }
   }
 }
@@ -49,7 +48,7 @@ TEST(FindTurnedViews, FindsExactlyTheTurnedViewsFromTheRobotMotion) {
   for (HandEyeSetup setup : {HandEyeSetup::kEyeInHand, HandEyeSetup::kEyeToHand}) {
     for (uint64_t seed = 1; seed <= 5; ++seed) {
       const HandEyeSimulation sim = SymmetricBoardSimulation(setup, 0, seed);
-      const SE3d F = HalfTurnAboutBoardCentre(*SymmetricBoardCentre(sim.set.board));
+      const SE3d F = HalfTurnAboutBoardCentre(BoardCentre(sim.set.board));
       const std::vector<SimulatedHandEyePose> poses = SampleHandEyePoses(sim);
       std::mt19937_64 rng(seed);
       std::vector<SE3d> T_W_H, T_C0_K;
@@ -75,6 +74,29 @@ TEST(FindTurnedViews, FindsExactlyTheTurnedViewsFromTheRobotMotion) {
   }
 }
 
+// Views that cannot turn (a board told apart by its colours in the visible camera) fix the choice;
+// only the others are turned, even when they are the majority.
+TEST(FindTurnedViews, ViewsThatCannotTurnFixTheChoice) {
+  const HandEyeSimulation sim = SymmetricBoardSimulation(HandEyeSetup::kEyeInHand, 0, 2);
+  const SE3d F = HalfTurnAboutBoardCentre(BoardCentre(sim.set.board));
+  std::vector<SE3d> T_W_H, T_C0_K;
+  std::vector<bool> may_turn, truth;
+  int v = 0;
+  for (const SimulatedHandEyePose& p : SampleHandEyePoses(sim)) {
+    const bool fixed = v++ % 4 == 0;  // a quarter of the views keep their order
+    T_W_H.push_back(p.T_B_E_reported);
+    T_C0_K.push_back(fixed ? p.T_C0_K : p.T_C0_K * F);  // every other view turned
+    may_turn.push_back(!fixed);
+    truth.push_back(!fixed);
+  }
+  const TurnedViews found = FindTurnedViews(T_W_H, T_C0_K, F, may_turn);
+  EXPECT_EQ(found.turned, truth);
+  EXPECT_EQ(found.num_undecided, 0);
+  // Without the mask the majority's order wins: the turned ones are kept, the others turned.
+  const TurnedViews unmasked = FindTurnedViews(T_W_H, T_C0_K, F);
+  for (size_t i = 0; i < truth.size(); ++i) EXPECT_NE(unmasked.turned[i], truth[i]);
+}
+
 TEST(FindTurnedViews, TooFewViewsTurnNothing) {
   const SE3d F = HalfTurnAboutBoardCentre(Eigen::Vector3d(0.14, 0.1, 0.0));
   EXPECT_TRUE(FindTurnedViews({}, {}, F).turned.empty());
@@ -90,10 +112,11 @@ TEST(SolveHandEye, TurnsBackTheViewsOfASymmetricBoard) {
   for (HandEyeSetup setup : {HandEyeSetup::kEyeInHand, HandEyeSetup::kEyeToHand}) {
     SCOPED_TRACE(ToString(setup));
     const HandEyeSimulation sim = SymmetricBoardSimulation(setup, 160, 3);
-    const std::optional<Eigen::Vector3d> centre = SymmetricBoardCentre(sim.set.board);
-    const SE3d F = HalfTurnAboutBoardCentre(*centre);
+    const Eigen::Vector3d centre = BoardCentre(sim.set.board);
+    const SE3d F = HalfTurnAboutBoardCentre(centre);
     std::mt19937_64 rng(4);
     HandEyeInput consistent = SyntheticHandEyeInput(sim, SampleHandEyePoses(sim), 0.15, &rng);
+    for (HandEyeView& view : consistent.views) view.may_be_turned = true;  // as detected
     const HandEyeResult reference = SolveHandEye(consistent, {});
 
     std::set<int> turn;
@@ -103,7 +126,7 @@ TEST(SolveHandEye, TurnsBackTheViewsOfASymmetricBoard) {
     ASSERT_GE(turn.size(), 5u);
     HandEyeInput renumbered = consistent;
     TurnViews(turn, F, &renumbered);
-    renumbered.symmetric_board_centre_K = centre;
+    renumbered.board_centre_K = centre;
     const HandEyeResult r = SolveHandEye(renumbered, {});
     EXPECT_EQ(r.num_turned_views, static_cast<int>(turn.size()));
     for (size_t v = 0; v < r.views.size(); ++v)
@@ -115,7 +138,7 @@ TEST(SolveHandEye, TurnsBackTheViewsOfASymmetricBoard) {
     ASSERT_FALSE(r.warnings.empty());
 
     // Not told the board is symmetric: the renumbered views cannot be fitted.
-    renumbered.symmetric_board_centre_K.reset();
+    renumbered.board_centre_K.reset();
     bool wrong = true;
     try {
       const HandEyeResult blind = SolveHandEye(renumbered, {});
@@ -126,6 +149,29 @@ TEST(SolveHandEye, TurnsBackTheViewsOfASymmetricBoard) {
     }
     EXPECT_TRUE(wrong);
   }
+}
+
+// A 9x6 board (colours tell its order) whose thermal detections rest on a wrongly assumed
+// polarity: every thermal view is turned; only those may turn, and all are turned back.
+TEST(SolveHandEye, TurnsBackThermalViewsOfAWronglyAssumedPolarity) {
+  HandEyeSimulation sim = DefaultHandEyeSimulation(HandEyeSetup::kEyeInHand, 20, 6, 160);
+  const SE3d F = HalfTurnAboutBoardCentre(BoardCentre(sim.set.board));
+  std::mt19937_64 rng(7);
+  HandEyeInput input = SyntheticHandEyeInput(sim, SampleHandEyePoses(sim), 0.15, &rng);
+  const HandEyeResult reference = SolveHandEye(input, {});
+  int thermal = 0;
+  for (HandEyeView& view : input.views) {
+    if (view.camera != 1) continue;
+    view.may_be_turned = true;
+    for (Eigen::Vector3d& p : view.points_K) p = F * p;
+    ++thermal;
+  }
+  ASSERT_GE(thermal, 10);
+  input.board_centre_K = BoardCentre(sim.set.board);
+  const HandEyeResult r = SolveHandEye(input, {});
+  EXPECT_EQ(r.num_turned_views, thermal);
+  EXPECT_LT(PoseDistance(r.camera0.T, reference.camera0.T).second, 1e-9);
+  EXPECT_NEAR(r.rms_px[1], reference.rms_px[1], 1e-9);
 }
 
 }  // namespace

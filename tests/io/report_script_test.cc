@@ -27,7 +27,10 @@ bool PythonRuns() {
 class ScopedEnv {
  public:
   ScopedEnv(const char* name, const std::string& value) : name_(name) {
-    if (const char* old = std::getenv(name)) old_ = old, had_ = true;
+    if (const char* old = std::getenv(name)) {
+      old_ = old;
+      had_ = true;
+    }
     ::setenv(name, value.c_str(), 1);
   }
   ~ScopedEnv() {
@@ -75,6 +78,7 @@ TEST(DefaultPython, HonoursDualspecPython) {
     const ScopedEnv env("DUALSPEC_PYTHON", "/opt/python/bin/python3");
     EXPECT_EQ(DefaultPython(), "/opt/python/bin/python3");
   }
+  const ScopedEnv unset("DUALSPEC_PYTHON", "");  // empty counts as unset
   const std::string python = DefaultPython();
   EXPECT_TRUE(python == "/usr/bin/python3" || python == "python3") << python;
 }
