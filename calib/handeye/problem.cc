@@ -320,6 +320,13 @@ class HandEyeProblem {
                                         : input_.rig.T_Ci_C0[1].inverse() * view.T_C_K);
     }
     const TurnedViews turned = FindTurnedViews(T_W_H, T_C0_K, F, may_turn);
+    if (turned.too_many_views) {
+      result_.warnings.push_back(
+          "the corner order of the views was not checked against the robot motion (more than " +
+          std::to_string(kMaxViews) +
+          " views); use a 9x6-like board and give the thermal polarity");
+      return;
+    }
     std::string undecided, turned_names;
     for (size_t v = 0; v < views_.size(); ++v) {
       ViewState& view = views_[v];

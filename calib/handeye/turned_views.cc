@@ -47,7 +47,10 @@ TurnedViews FindTurnedViews(const std::vector<SE3d>& T_W_H, const std::vector<SE
   out.turned.assign(n, false);
   out.margin.assign(n, 0.0);
   out.undecided.assign(n, false);
-  if (n < 2) return out;
+  if (n < 2 || n > kMaxViews) {
+    out.too_many_views = n > kMaxViews;
+    return out;
+  }
 
   // cost[x][i * n + j]: mismatch of pair (i, j) when exactly x of the two views are turned.
   std::vector<double> cost[2];
@@ -80,10 +83,13 @@ TurnedViews FindTurnedViews(const std::vector<SE3d>& T_W_H, const std::vector<SE
       for (int j = i + 1; j < n; ++j) sum += pair_cost(i, j, t[i], t[j]);
     return sum;
   };
-  // Each view in turn as the reference: the others' orders relative to it, the best kept.
+  // Views in turn as the reference (at most kMaxReferences, spread over the set: each costs a
+  // pass over all pairs): the others' orders relative to it, the best kept.
+  constexpr int kMaxReferences = 64;
+  const int step = std::max(1, n / kMaxReferences);
   std::vector<bool> best;
   double best_total = 0.0;
-  for (int r = 0; r < n; ++r) {
+  for (int r = 0; r < n; r += step) {
     std::vector<bool> t(n, false);
     for (int j = 0; j < n; ++j)
       if (j != r) t[j] = cost[1][r * n + j] < cost[0][r * n + j];

@@ -32,12 +32,16 @@ struct TurnedViewOptions {
   double min_margin = 9.0;
 };
 
+/// Sets with more views are not checked (the pair table grows with the square of the views).
+inline constexpr int kMaxViews = 4000;
+
 struct TurnedViews {
   std::vector<bool> turned;     ///< per view: its corner order is the turned one
   std::vector<double> margin;   ///< per view: total cost of its other order minus this one's
   std::vector<bool> undecided;  ///< margin below TurnedViewOptions::min_margin
   int num_turned = 0;
   int num_undecided = 0;
+  bool too_many_views = false;  ///< more than kMaxViews: nothing checked
 };
 
 /// Per view v (any camera, several views may share a robot pose): T_W_H[v] the hand pose of its
@@ -45,7 +49,7 @@ struct TurnedViews {
 /// detector's order); may_turn[v] whether its order can be the turned one (empty: every view).
 /// Chooses the orders that make all view pairs agree. The views that cannot turn fix the global
 /// choice; when all can, it keeps the majority of the detector's orders. Fewer than 2 views:
-/// nothing turned.
+/// nothing turned; more than kMaxViews: nothing checked (too_many_views).
 TurnedViews FindTurnedViews(const std::vector<SE3d>& T_W_H, const std::vector<SE3d>& T_C0_K,
                             const SE3d& F, const std::vector<bool>& may_turn = {},
                             const TurnedViewOptions& options = {});

@@ -103,6 +103,11 @@ TEST(FindTurnedViews, TooFewViewsTurnNothing) {
   const TurnedViews one = FindTurnedViews({SE3d()}, {SE3d()}, F);
   ASSERT_EQ(one.turned.size(), 1u);
   EXPECT_FALSE(one.turned[0]);
+  // Beyond kMaxViews the pair table is not built: nothing turned, and said so.
+  const std::vector<SE3d> many(kMaxViews + 1);
+  const TurnedViews too_many = FindTurnedViews(many, many, F);
+  EXPECT_TRUE(too_many.too_many_views);
+  EXPECT_EQ(too_many.num_turned, 0);
 }
 
 // End to end, both cameras (each image numbered on its own) and both setups: with the board
