@@ -58,8 +58,7 @@ bool ParsePolarity(const std::string& name, calib::Polarity* polarity) {
 }
 
 int UsageError(const std::string& message) {
-  std::cerr << "dualspec calibrate: " << message << ". See `dualspec calibrate --help`.\n";
-  return kExitUsage;
+  return ::dualspec::app::UsageError("calibrate", message);
 }
 
 std::string ListStems(const std::vector<std::string>& stems) {

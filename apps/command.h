@@ -3,6 +3,7 @@
 #pragma once
 
 #include <functional>
+#include <iostream>
 #include <string>
 #include <vector>
 
@@ -25,6 +26,14 @@ enum ExitCode : int {
 };
 
 std::vector<Command>& CommandRegistry();
+
+/// Says what is wrong with the command line of `dualspec <command>` and where help is; returns
+/// kExitUsage.
+inline int UsageError(const std::string& command, const std::string& problem) {
+  std::cerr << "dualspec " << command << ": " << problem << ". See `dualspec " << command
+            << " --help`.\n";
+  return kExitUsage;
+}
 
 struct CommandRegistrar {
   explicit CommandRegistrar(Command command) { CommandRegistry().push_back(std::move(command)); }

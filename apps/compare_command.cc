@@ -23,10 +23,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-int Usage(const std::string& problem) {
-  std::cerr << "dualspec compare: " << problem << ". See `dualspec compare --help`.\n";
-  return kExitUsage;
-}
+int Usage(const std::string& problem) { return UsageError("compare", problem); }
 
 int Run() {
   if (FLAGS_dataset.empty()) return Usage("--dataset is required (an ASL dataset folder)");

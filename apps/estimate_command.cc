@@ -44,10 +44,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-int Usage(const std::string& problem) {
-  std::cerr << "dualspec estimate: " << problem << ". See `dualspec estimate --help`.\n";
-  return kExitUsage;
-}
+int Usage(const std::string& problem) { return UsageError("estimate", problem); }
 
 void PrintCounts(const filter::EkfRunResult& run, const io::AslDataset& ds) {
   const filter::EkfRunCounts& c = run.counts;

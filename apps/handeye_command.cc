@@ -41,8 +41,7 @@ namespace dualspec::app {
 namespace {
 
 int UsageError(const std::string& message) {
-  std::cerr << "dualspec handeye: " << message << ". See `dualspec handeye --help`.\n";
-  return kExitUsage;
+  return ::dualspec::app::UsageError("handeye", message);
 }
 
 int Run() {

@@ -36,10 +36,7 @@ namespace fs = std::filesystem;
 
 const char* const kAxisNames[6] = {"gx", "gy", "gz", "ax", "ay", "az"};
 
-int Usage(const std::string& problem) {
-  std::cerr << "dualspec imu-noise: " << problem << ". See `dualspec imu-noise --help`.\n";
-  return kExitUsage;
-}
+int Usage(const std::string& problem) { return UsageError("imu-noise", problem); }
 
 // The mean of the per-axis fits of one sensor (axes first..first+2), as one model line.
 AllanNoiseFit MeanFit(const ImuAllanAnalysis& a, int first) {

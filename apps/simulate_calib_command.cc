@@ -59,11 +59,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-int Usage(const std::string& problem) {
-  std::cerr << "dualspec simulate-calib: " << problem
-            << ". See `dualspec simulate-calib --help`.\n";
-  return kExitUsage;
-}
+int Usage(const std::string& problem) { return UsageError("simulate-calib", problem); }
 
 // min / median / max of a list, as text.
 std::string Spread(std::vector<double> values, double scale, const char* unit) {

@@ -43,10 +43,7 @@ bool ParseVector3(const std::string& text, Eigen::Vector3d* v) {
   return true;
 }
 
-int Usage(const std::string& problem) {
-  std::cerr << "dualspec simulate: " << problem << ". See `dualspec simulate --help`.\n";
-  return kExitUsage;
-}
+int Usage(const std::string& problem) { return UsageError("simulate", problem); }
 
 void PrintSummary(const SimulatedRendezvous& sim, const fs::path& out) {
   const ScenarioSetup& setup = sim.setup;

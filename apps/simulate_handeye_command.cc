@@ -27,11 +27,7 @@ DECLARE_string(sim_board);
 namespace dualspec::app {
 namespace {
 
-int Usage(const std::string& problem) {
-  std::cerr << "dualspec simulate-handeye: " << problem
-            << ". See `dualspec simulate-handeye --help`.\n";
-  return kExitUsage;
-}
+int Usage(const std::string& problem) { return UsageError("simulate-handeye", problem); }
 
 int Run() {
   if (FLAGS_out.empty()) return Usage("--out is required (the set's folder)");
