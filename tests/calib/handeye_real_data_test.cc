@@ -57,6 +57,17 @@ CameraRig FrankaCamera() {
   return rig;
 }
 
+/// The camera as ViSP's eye-to-hand tutorial calibrated it (docs/tutorial-calibration-extrinsic-
+/// eye-to-hand.dox, "Camera parameters used to compute the pose"): px 601.067, py 602.419,
+/// u0 321.392, v0 236.803 and ViSP's radial model u = u0 + px x (1 + kud r^2), i.e. radtan with
+/// k1 = kud = 0.0566. Its reference rMc was computed with these, not with the set's camera file.
+CameraRig FrankaCameraCalibratedForEyeToHand() {
+  CameraRig rig = FrankaCamera();
+  rig.cameras[0].params << 601.0670294, 602.4186662, 321.3921431, 236.8025954, 0.05663697965, 0, 0,
+      0;
+  return rig;
+}
+
 std::vector<io::RobotPose> RobotPoses(const fs::path& dir) {
   std::vector<io::RobotPose> poses;
   for (int i = 1; i <= 8; ++i) {
@@ -124,7 +135,7 @@ TEST(HandEyeRealData, VispFrankaEyeToHandAprilTag) {
   const std::vector<Eigen::Vector3d> corners_K = {{-h, -h, 0}, {h, -h, 0}, {h, h, 0}, {-h, h, 0}};
   HandEyeInput input;
   input.setup = HandEyeSetup::kEyeToHand;
-  input.rig = FrankaCamera();
+  input.rig = FrankaCameraCalibratedForEyeToHand();
   input.robot_poses = RobotPoses(data);
   for (int i = 1; i <= 8; ++i) {
     const std::string stem = "franka_image-" + std::to_string(i);
@@ -154,13 +165,12 @@ TEST(HandEyeRealData, VispFrankaEyeToHandAprilTag) {
   Report("ViSP eye-to-hand T_B_C0 (AprilTag, aruco)", r.camera0.T, rMc, r);
   Report("  closed form AX=XB (Park-Martin)", r.X_park, rMc, r);
   Report("  closed form AX=ZB (Shah)", r.X_shah, rMc, r);
-  // The translation is within the stated accuracy; the rotation is not (0.64 deg against 0.51,
-  // 3.6 of our sigmas about one axis): the set's camera file has no distortion while ViSP's
-  // eye-to-hand reference was computed with calibrated distortion, and four tag corners per
-  // image constrain the rotation weakly. Held to 1 deg here; see docs/handeye.md.
+  // With the intrinsics the reference was computed with, both are within the stated accuracy
+  // (measured 0.15 deg / 0.65 mm; with the set's factory camera file, no distortion, the rotation
+  // was 0.64 deg off).
   const auto [angle, distance] = PoseDistance(r.camera0.T, rMc);
+  EXPECT_LT(angle / kDeg, 0.51);
   EXPECT_LT(distance * 1e3, 2.35);
-  EXPECT_LT(angle / kDeg, 1.0);
 }
 #endif
 
