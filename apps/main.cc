@@ -12,6 +12,7 @@
 
 #include "apps/command.h"
 #include "estimation/io/error.h"
+#include "estimation/smoother/allocator_policy.h"
 
 namespace dualspec::app {
 namespace {
@@ -23,7 +24,8 @@ void PrintOverview() {
   for (const Command& c : CommandRegistry()) sorted.push_back(&c);
   std::sort(sorted.begin(), sorted.end(),
             [](const Command* a, const Command* b) { return a->name < b->name; });
-  std::cout << "  " << "help" << std::string(18 - 4, ' ') << "this list\n";
+  std::cout << "  "
+            << "help" << std::string(18 - 4, ' ') << "this list\n";
   for (const Command* c : sorted)
     std::cout << "  " << c->name << std::string(c->name.size() < 18 ? 18 - c->name.size() : 1, ' ')
               << c->summary << "\n";
@@ -57,6 +59,9 @@ std::vector<Command>& CommandRegistry() {
 
 int main(int argc, char** argv) {
   using namespace dualspec::app;
+  // Before the first large allocation: long batch solves reuse freed blocks instead of
+  // page-faulting fresh ones every pass (a process-wide setting, so it is made here).
+  dualspec::smoother::KeepFreedMemoryForLargeSolves();
   if (argc < 2 || std::strcmp(argv[1], "help") == 0 || std::strcmp(argv[1], "--help") == 0 ||
       std::strcmp(argv[1], "-h") == 0) {
     if (argc >= 3 && FindCommand(argv[2])) {

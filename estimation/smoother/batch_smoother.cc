@@ -42,6 +42,7 @@ class BatchProblem {
     po.enable_fast_removal = true;  // outliers and the relinearised IMU residuals are replaced
     problem_ = std::make_unique<ceres::Problem>(po);
     gate_ = filter::ChiSquareQuantile(options.gate_probability, 6.0);
+    recheck_gate_ = filter::ChiSquareQuantile(options.recheck_gate_probability, 6.0);
     huber_ = std::make_unique<ceres::HuberLoss>(std::sqrt(gate_));
     for (int c = 0; c < io::kDatasetCameras; ++c) {
       if (dataset.sensors.cams[c])
@@ -159,14 +160,14 @@ class BatchProblem {
       result->warnings.push_back("solver failed: " + summary.message);
   }
 
-  // chi-square of each VO row at the current estimate; rows above the gate are removed.
-  int RejectOutliers() {
+  // chi-square of each VO row at the current estimate; rows above `gate` are removed.
+  int RejectOutliers(double gate) {
     int removed = 0;
     for (size_t r = 0; r < graph_.rows.size(); ++r) {
       VoRow& row = graph_.rows[r];
       if (vo_blocks_[r] == nullptr) continue;
       row.chi2 = Chi2(r);
-      if (row.chi2 > gate_) {
+      if (row.chi2 > gate) {
         problem_->RemoveResidualBlock(vo_blocks_[r]);
         vo_blocks_[r] = nullptr;
         row.status = filter::VoStatus::kRejectedGate;
@@ -188,6 +189,9 @@ class BatchProblem {
     cost->Evaluate(blocks, res.data(), nullptr);
     return res.squaredNorm();
   }
+
+  double gate() const { return gate_; }
+  double recheck_gate() const { return recheck_gate_; }
 
   // Re-preintegrates the intervals whose first node's biases left the linearisation point by
   // more than the thresholds; returns how many.
@@ -345,6 +349,7 @@ class BatchProblem {
   std::unique_ptr<ceres::HuberLoss> huber_;
   std::unique_ptr<ceres::Problem> problem_;
   double gate_ = 0.0;
+  double recheck_gate_ = 0.0;
   std::shared_ptr<ceres::ParameterBlockOrdering> ordering_;
   std::array<std::array<double, kPoseSize>, io::kDatasetCameras> extrinsic_;
   std::array<double, io::kDatasetCameras> time_offset_ = {0.0, 0.0};
@@ -378,21 +383,22 @@ SmootherResult RunBatchSmoother(const io::AslDataset& dataset, const filter::Ekf
   const Clock::time_point start = Clock::now();
   BatchProblem problem(dataset, std::move(graph), std::move(nodes), options);
   result.timing.build_s = SecondsSince(start);
-  const auto reject = [&]() {
+  const auto reject = [&](double gate) {
     const Clock::time_point t = Clock::now();
-    const int removed = problem.RejectOutliers();
+    const int removed = problem.RejectOutliers(gate);
     result.timing.passes.back().outliers_removed = removed;
     result.timing.outliers_s += SecondsSince(t);
     return removed;
   };
   problem.Solve(&result);
-  reject();
+  reject(problem.gate());
   const Clock::time_point relinearise_start = Clock::now();
   result.timing.relinearised = problem.Relinearise();
   result.timing.preintegration_s += SecondsSince(relinearise_start);
   problem.Solve(&result);
-  // A second pass catches rows that only stand out once the first outliers are gone.
-  if (reject() > 0) problem.Solve(&result);
+  // A last check catches outliers that only stand out once the first ones are gone (masked);
+  // its wider gate keeps inliers that graze the gate after the re-fit (SmootherOptions).
+  if (reject(problem.recheck_gate()) > 0) problem.Solve(&result);
   result.solve_seconds = SecondsSince(start);
   if (options.compute_covariance) {
     const Clock::time_point cov_start = Clock::now();

@@ -48,6 +48,8 @@ std::string SmootherOptions::Validate() const {
     why << "min_node_separation_s must be in [0, max_node_interval_s); ";
   if (!(gate_probability > 0.0 && gate_probability < 1.0))
     why << "gate_probability must be in (0, 1); ";
+  if (!(recheck_gate_probability >= gate_probability && recheck_gate_probability < 1.0))
+    why << "recheck_gate_probability must be in [gate_probability, 1); ";
   if (max_iterations < 1) why << "max_iterations must be >= 1; ";
   if (num_threads < 1) why << "num_threads must be >= 1; ";
   if (window_size < 2) why << "window_size must be >= 2; ";

@@ -50,6 +50,11 @@ struct SmootherOptions {
   /// VO rows whose chi-square (6 dof) at the solution is above this quantile are outliers
   /// (removed); the Huber loss switches to linear at the same value.
   double gate_probability = 0.999;
+  /// Batch: after the second solve a row that passed the first check is removed (and the problem
+  /// solved once more) only when its chi-square is above this quantile (>= gate_probability).
+  /// A row that merely grazes the gate after the re-fit is an inlier's tail, not a masked
+  /// outlier (those are far out), and re-solving for it cost the hour a whole pass.
+  double recheck_gate_probability = 0.9999;
   int max_iterations = 50;
   /// Batch: Ceres' function and parameter tolerances of each solve.
   double function_tolerance = 1e-10;

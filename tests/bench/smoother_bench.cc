@@ -13,11 +13,17 @@
 
 #include "estimation/filter/ekf_runner.h"
 #include "estimation/sim/rendezvous_scenarios.h"
+#include "estimation/smoother/allocator_policy.h"
 #include "estimation/smoother/batch_smoother.h"
 #include "estimation/smoother/window_smoother.h"
 
 namespace dualspec::smoother {
 namespace {
+
+// The allocator policy of the `dualspec` executable (its main sets it before anything else),
+// so that the figures are what `dualspec estimate --mode batch` gets; before main, like there.
+// DUALSPEC_KEEP_MALLOC_DEFAULTS=1 measures glibc's defaults instead.
+const bool kAllocatorPolicyApplied = KeepFreedMemoryForLargeSolves();
 
 struct Prepared {
   io::AslDataset dataset;
@@ -86,6 +92,7 @@ void BM_Batch(benchmark::State& state) {
     residual += pass.residual_s;
     preprocess += pass.preprocessor_s;
   }
+  state.counters["allocator_policy"] = kAllocatorPolicyApplied ? 1.0 : 0.0;
   state.counters["passes"] = static_cast<double>(timing.passes.size());
   state.counters["iterations"] = iterations;
   state.counters["build_s"] = timing.build_s;

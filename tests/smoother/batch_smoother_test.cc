@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdio>
 
+#include "estimation/filter/chi_square.h"
 #include "estimation/filter/ekf_runner.h"
 #include "estimation/metrics/trajectory_metrics.h"
 #include "estimation/sim/rendezvous_scenarios.h"
@@ -106,6 +107,18 @@ TEST(BatchSmoother, BeatsTheEkfAndIsConsistentOnNominal) {
   }
   EXPECT_EQ(outliers_kept, 0);
   EXPECT_LE(good_rejected, 2);
+  // Two passes (solve, gate + re-preintegrate, solve), a third only for a row that the last
+  // check finds beyond its wider gate; then every accepted row is inside that gate.
+  ASSERT_GE(r.batch.timing.passes.size(), 2u);
+  ASSERT_LE(r.batch.timing.passes.size(), 3u);
+  const double recheck_gate =
+      filter::ChiSquareQuantile(SmootherOptions().recheck_gate_probability, 6);
+  if (r.batch.timing.passes.size() == 2) {
+    for (const VoRow& row : r.batch.rows)
+      if (row.status == filter::VoStatus::kAccepted) {
+        EXPECT_LE(row.chi2, recheck_gate);
+      }
+  }
 }
 
 }  // namespace

@@ -187,5 +187,23 @@ TEST(SmootherGraph, RunRecordPassesThroughTheNodes) {
   EXPECT_EQ(run.counts.imu_before_init, static_cast<int>(g.node_imu.front()));
 }
 
+TEST(SmootherOptions, ValidateNamesEveryBadOption) {
+  EXPECT_EQ(SmootherOptions().Validate(), "");
+  SmootherOptions o;
+  o.gate_probability = 1.0;
+  EXPECT_NE(o.Validate().find("gate_probability must be in (0, 1)"), std::string::npos);
+  o = SmootherOptions();
+  o.recheck_gate_probability = 0.99;  // below the gate: the re-check would remove more
+  EXPECT_NE(o.Validate().find("recheck_gate_probability must be in [gate_probability, 1)"),
+            std::string::npos);
+  o.recheck_gate_probability = o.gate_probability;  // the old rule: allowed
+  EXPECT_EQ(o.Validate(), "");
+  o.window_size = 1;
+  o.max_iterations = 0;
+  const std::string why = o.Validate();
+  EXPECT_NE(why.find("window_size"), std::string::npos) << why;
+  EXPECT_NE(why.find("max_iterations"), std::string::npos) << why;
+}
+
 }  // namespace
 }  // namespace dualspec::smoother
