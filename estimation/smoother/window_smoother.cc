@@ -8,9 +8,11 @@
 #include <chrono>
 #include <cmath>
 #include <deque>
+#include <limits>
 #include <map>
 
 #include "estimation/filter/chi_square.h"
+#include "estimation/smoother/selected_inversion.h"
 
 namespace dualspec::smoother {
 namespace {
@@ -155,26 +157,32 @@ struct WindowSmoother::Impl {
     return res.squaredNorm();
   }
 
-  // Marginal covariance (15x15) of window node `i` from the information of the whole window.
-  Matrix15d CovarianceOf(size_t i) {
-    std::vector<double*> params;
+  // Marginal covariances (15x15) of every window node from the information of the whole window:
+  // the window is a chain like the batch, so the batch's selected inversion gives them in O(N)
+  // (the dense inverse of the 165x165 information was a fifth of a window update). NaN, with a
+  // warning, where the information is not positive definite.
+  std::vector<Matrix15d> WindowCovariances(SmootherResult* result) {
+    ceres::Problem::EvaluateOptions eo;
     for (WindowNode& n : window) {
-      params.push_back(n.blocks->pose.data());
-      params.push_back(n.blocks->speed_bias.data());
+      eo.parameter_blocks.push_back(n.blocks->pose.data());
+      eo.parameter_blocks.push_back(n.blocks->speed_bias.data());
     }
-    std::vector<ceres::ResidualBlockId> all;
-    problem->GetResidualBlocks(&all);
-    Eigen::SparseMatrix<double> J;
-    Eigen::VectorXd r;
-    Evaluate(problem.get(), all, params, &J, &r);
-    const Eigen::SparseMatrix<double> Hs = J.transpose() * J;
-    const Eigen::MatrixXd H(Hs);
-    const Eigen::LDLT<Eigen::MatrixXd> ldlt(H);
-    Eigen::MatrixXd E = Eigen::MatrixXd::Zero(H.rows(), 15);
-    E.block<15, 15>(15 * i, 0).setIdentity();
-    const Eigen::MatrixXd X = ldlt.solve(E);
-    Matrix15d P = X.block<15, 15>(15 * i, 0);
-    return 0.5 * (P + P.transpose());
+    problem->GetResidualBlocks(&eo.residual_blocks);
+    eo.apply_loss_function = true;
+    double cost = 0.0;
+    ceres::CRSMatrix jacobian;
+    CHECK(problem->Evaluate(eo, &cost, nullptr, nullptr, &jacobian));
+    ChainInformation info;
+    ChainMarginals marginals;
+    std::string error = "the window's information is not positive definite";
+    if (ChainInformationFromJacobian(jacobian, static_cast<int>(window.size()), 0, &info, &error) &&
+        ChainMarginalCovariances(info, &marginals))
+      return marginals.node;
+    if (result->warnings.size() < 20)
+      result->warnings.push_back("window covariance at node " + std::to_string(window.front().k) +
+                                 ": " + error);
+    return std::vector<Matrix15d>(window.size(),
+                                  Matrix15d::Constant(std::numeric_limits<double>::quiet_NaN()));
   }
 
   void Emit(const WindowNode& node, const Matrix15d* P, SmootherResult* result) {
@@ -186,7 +194,7 @@ struct WindowSmoother::Impl {
     WindowNode& old = window.front();
     WindowNode& next = window[1];
     if (options.compute_covariance) {
-      const Matrix15d P = CovarianceOf(0);
+      const Matrix15d P = WindowCovariances(result).front();
       Emit(old, &P, result);
     } else {
       Emit(old, nullptr, result);
@@ -248,8 +256,7 @@ struct WindowSmoother::Impl {
 
   void FinishAll(SmootherResult* result) {
     std::vector<Matrix15d> covs;
-    if (options.compute_covariance)
-      for (size_t i = 0; i < window.size(); ++i) covs.push_back(CovarianceOf(i));
+    if (options.compute_covariance) covs = WindowCovariances(result);
     for (size_t i = 0; i < window.size(); ++i) {
       const WindowNode& n = window[i];
       const std::vector<int>& rows = graph.node_rows[n.k];
