@@ -94,9 +94,7 @@ std::string EkfRunOptions::Validate() const {
 
 std::unique_ptr<NavigationFilter> MakeFilter(const io::SensorsConfig& sensors,
                                              const EkfRunOptions& options) {
-  PreintegrationParams imu;
-  imu.noise = sensors.imu;
-  imu.gravity_T = sensors.gravity_T;
+  const PreintegrationParams imu = sensors.Preintegration();
   const std::string why = imu.Validate();
   if (!why.empty()) throw EkfInputError("sensors.yaml: invalid IMU parameters: " + why);
   if (options.variant == FilterVariant::kThesis)

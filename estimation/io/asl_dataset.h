@@ -19,6 +19,7 @@
 
 #include "estimation/models/geometry/se3.h"
 #include "estimation/models/imu/imu_types.h"
+#include "estimation/models/imu/preintegration.h"
 
 namespace dualspec::io {
 
@@ -61,6 +62,14 @@ struct SensorsConfig {
   /// cam0, cam1; a section may be absent when its VO stream is missing or empty.
   std::array<std::optional<CameraSensorConfig>, kDatasetCameras> cams;
   Eigen::Vector3d gravity_T = Eigen::Vector3d::Zero();  ///< m/s^2 in T ([0,0,0] in free fall)
+
+  /// The IMU's noise and gravity as the shared preintegration and the filters take them.
+  PreintegrationParams Preintegration() const {
+    PreintegrationParams p;
+    p.noise = imu;
+    p.gravity_T = gravity_T;
+    return p;
+  }
 };
 
 /// One row of camN/data.csv: the image camN/data/<filename> taken at t_ns.

@@ -7,7 +7,7 @@ namespace dualspec::smoother {
 /// (M_MMAP_MAX 0) and a 1 GiB trim threshold. Every ceres::Solve allocates its Jacobian, JᵀJ and
 /// factor afresh (~100 MB on a 1 h batch); glibc serves blocks above its mmap threshold (at most
 /// 32 MiB) by mmap and unmaps them on free, so each pass page-faulted and zeroed them again
-/// (15% of a 1 h batch was the kernel's page-fault path; docs/smoother.md "Runtime").
+/// (15% of a 1 h batch was the kernel's page-fault path; docs/smoother.md "Budget").
 ///
 /// It changes the whole process, so library functions never call it: the `dualspec` executable
 /// does at start, and the smoother benchmark does, to measure what the command gets. Nothing is

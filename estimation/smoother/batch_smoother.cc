@@ -2,6 +2,7 @@
 
 #include <ceres/ceres.h>
 #include <glog/logging.h>
+#include <algorithm>
 
 #include <chrono>
 #include <cmath>
@@ -42,7 +43,8 @@ class BatchProblem {
     po.enable_fast_removal = true;  // outliers and the relinearised IMU residuals are replaced
     problem_ = std::make_unique<ceres::Problem>(po);
     gate_ = filter::ChiSquareQuantile(options.gate_probability, 6.0);
-    recheck_gate_ = filter::ChiSquareQuantile(options.recheck_gate_probability, 6.0);
+    recheck_gate_ = filter::ChiSquareQuantile(
+        std::max(options.recheck_gate_probability, options.gate_probability), 6.0);
     huber_ = std::make_unique<ceres::HuberLoss>(std::sqrt(gate_));
     for (int c = 0; c < io::kDatasetCameras; ++c) {
       if (dataset.sensors.cams[c])

@@ -5,8 +5,9 @@
 //     with T_I_C and a time offset per camera estimated under priors,
 //   - a loose prior on the first state.
 // Solve, drop the VO rows whose chi-square at the solution is above the gate, re-preintegrate
-// at the solved biases, solve again; then the marginal covariances of the nodes (and of the
-// estimated calibration) with ceres::Covariance.
+// at the solved biases, solve again; check the rows against the wider re-check gate and solve a
+// third time only if one is outside it; then the marginal covariances of the nodes (and of the
+// estimated calibration) by selected inversion (selected_inversion.h).
 #pragma once
 
 #include "estimation/filter/ekf_runner.h"

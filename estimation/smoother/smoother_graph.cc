@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <limits>
 #include <sstream>
+#include <utility>
 
 namespace dualspec::smoother {
 namespace {
@@ -40,16 +41,23 @@ std::string SmootherOptions::Validate() const {
                   {"prior_position_sigma", prior_position_sigma},
                   {"prior_velocity_sigma", prior_velocity_sigma},
                   {"prior_gyro_bias_sigma", prior_gyro_bias_sigma},
-                  {"prior_accel_bias_sigma", prior_accel_bias_sigma}};
+                  {"prior_accel_bias_sigma", prior_accel_bias_sigma},
+                  {"function_tolerance", function_tolerance},
+                  {"parameter_tolerance", parameter_tolerance}};
   for (const auto& p : positive)
     if (!IsPositiveFinite(p.value)) why << p.name << " must be positive (got " << p.value << "); ";
+  for (const auto& p :
+       {std::pair<const char*, double>{"relinearise_gyro_bias", relinearise_gyro_bias},
+        {"relinearise_accel_bias", relinearise_accel_bias}})
+    if (!(std::isfinite(p.second) && p.second >= 0.0))
+      why << p.first << " must be >= 0 (got " << p.second << "); ";
   if (!(std::isfinite(min_node_separation_s) && min_node_separation_s >= 0.0 &&
         min_node_separation_s < max_node_interval_s))
     why << "min_node_separation_s must be in [0, max_node_interval_s); ";
   if (!(gate_probability > 0.0 && gate_probability < 1.0))
     why << "gate_probability must be in (0, 1); ";
-  if (!(recheck_gate_probability >= gate_probability && recheck_gate_probability < 1.0))
-    why << "recheck_gate_probability must be in [gate_probability, 1); ";
+  if (!(recheck_gate_probability > 0.0 && recheck_gate_probability < 1.0))
+    why << "recheck_gate_probability must be in (0, 1); ";
   if (max_iterations < 1) why << "max_iterations must be >= 1; ";
   if (num_threads < 1) why << "num_threads must be >= 1; ";
   if (window_size < 2) why << "window_size must be >= 2; ";
@@ -182,16 +190,9 @@ std::vector<NodeBlocks> InitialNodesFromEkf(const filter::EkfRunResult& ekf,
   return nodes;
 }
 
-PreintegrationParams ImuParams(const io::SensorsConfig& sensors) {
-  PreintegrationParams p;
-  p.noise = sensors.imu;
-  p.gravity_T = sensors.gravity_T;
-  return p;
-}
-
 PreintegratedImu PreintegrateInterval(const io::AslDataset& dataset, const SmootherGraph& graph,
                                       int k, const ImuBias& bias) {
-  PreintegratedImu pim(ImuParams(dataset.sensors), bias);
+  PreintegratedImu pim(dataset.sensors.Preintegration(), bias);
   for (size_t n = graph.node_imu[k]; n <= graph.node_imu[k + 1]; ++n)
     CHECK(pim.Add(dataset.imu[n]));
   return pim;
@@ -239,7 +240,7 @@ filter::EkfRunResult ToRunRecord(const SmootherResult& result, const io::AslData
       node_sigma[k] = result.node_covariances[k].diagonal().cwiseMax(0.0).cwiseSqrt();
   if (num_nodes > 0) {
     run.states.reserve(g.node_imu.back() - g.node_imu.front() + 1);
-    const PreintegrationParams params = ImuParams(dataset.sensors);
+    const PreintegrationParams params = dataset.sensors.Preintegration();
     for (size_t k = 0; k + 1 < num_nodes; ++k) {
       const filter::NavState& a = result.nodes[k];
       const filter::NavState& b = result.nodes[k + 1];

@@ -48,10 +48,12 @@ struct SmootherOptions {
   double prior_gyro_bias_sigma = 0.01;  ///< rad/s
   double prior_accel_bias_sigma = 0.1;  ///< m/s^2
   /// VO rows whose chi-square (6 dof) at the solution is above this quantile are outliers
-  /// (removed); the Huber loss switches to linear at the same value.
+  /// (removed: the window's rows and the batch's first check); the Huber loss switches to linear
+  /// at the same value.
   double gate_probability = 0.999;
   /// Batch: after the second solve a row that passed the first check is removed (and the problem
-  /// solved once more) only when its chi-square is above this quantile (>= gate_probability).
+  /// solved once more) only when its chi-square is above this quantile, or above
+  /// gate_probability's if that is the larger.
   /// A row that merely grazes the gate after the re-fit is an inlier's tail, not a masked
   /// outlier (those are far out), and re-solving for it cost the hour a whole pass.
   double recheck_gate_probability = 0.9999;
@@ -113,7 +115,6 @@ std::vector<NodeBlocks> InitialNodesFromEkf(const filter::EkfRunResult& ekf,
 /// Preintegration of the IMU samples of node k to node k + 1, linearised at `bias`.
 PreintegratedImu PreintegrateInterval(const io::AslDataset& dataset, const SmootherGraph& graph,
                                       int k, const ImuBias& bias);
-PreintegrationParams ImuParams(const io::SensorsConfig& sensors);
 
 /// The VO residual of graph.rows[r] against the initial state of its node (range taken there).
 ceres::CostFunction* MakeVoResidual(const io::AslDataset& dataset, const SmootherGraph& graph,

@@ -159,8 +159,9 @@ struct WindowSmoother::Impl {
 
   // Marginal covariances (15x15) of every window node from the information of the whole window:
   // the window is a chain like the batch, so the batch's selected inversion gives them in O(N)
-  // (the dense inverse of the 165x165 information was a fifth of a window update). NaN, with a
-  // warning, where the information is not positive definite.
+  // (the dense inverse of the 165x165 information was a fifth of a window update). Where the
+  // information is not positive definite, it is regularised (as the marginal prior is), with a
+  // warning; NaN only if even that fails.
   std::vector<Matrix15d> WindowCovariances(SmootherResult* result) {
     ceres::Problem::EvaluateOptions eo;
     for (WindowNode& n : window) {
@@ -174,15 +175,28 @@ struct WindowSmoother::Impl {
     CHECK(problem->Evaluate(eo, &cost, nullptr, nullptr, &jacobian));
     ChainInformation info;
     ChainMarginals marginals;
-    std::string error = "the window's information is not positive definite";
-    if (ChainInformationFromJacobian(jacobian, static_cast<int>(window.size()), 0, &info, &error) &&
-        ChainMarginalCovariances(info, &marginals))
-      return marginals.node;
-    if (result->warnings.size() < 20)
-      result->warnings.push_back("window covariance at node " + std::to_string(window.front().k) +
-                                 ": " + error);
+    std::string error;
+    if (!ChainInformationFromJacobian(jacobian, static_cast<int>(window.size()), 0, &info,
+                                      &error)) {
+      Warn("window covariance at node " + std::to_string(window.front().k) + ": " + error, result);
+      return std::vector<Matrix15d>(window.size(),
+                                    Matrix15d::Constant(std::numeric_limits<double>::quiet_NaN()));
+    }
+    for (const double regularisation : {0.0, 1e-9, 1e-6}) {
+      if (regularisation > 0.0) {
+        for (Matrix15d& d : info.diagonal) d += regularisation * Matrix15d::Identity();
+        Warn("window information not positive definite at node " +
+                 std::to_string(window.front().k) + "; its covariance was regularised",
+             result);
+      }
+      if (ChainMarginalCovariances(info, &marginals)) return marginals.node;
+    }
     return std::vector<Matrix15d>(window.size(),
                                   Matrix15d::Constant(std::numeric_limits<double>::quiet_NaN()));
+  }
+
+  static void Warn(const std::string& what, SmootherResult* result) {
+    if (result->warnings.size() < 20) result->warnings.push_back(what);
   }
 
   void Emit(const WindowNode& node, const Matrix15d* P, SmootherResult* result) {

@@ -13,8 +13,6 @@
 namespace dualspec::filter {
 namespace {
 
-using testing::ImuParams;
-
 const io::AslDataset& SmallDataset() {
   static const io::AslDataset ds = [] {
     testing::SyntheticConfig c;
@@ -38,7 +36,7 @@ NavState StartState(const io::AslDataset& ds) {
 // forward once per max_covariance_interval_s (1 s), amortised here as it is in a run without VO.
 void BM_EkfPropagatePerImuSample(benchmark::State& state) {
   const io::AslDataset& ds = SmallDataset();
-  ErrorStateEkf ekf(ImuParams(ds.sensors), ds.sensors.cams);
+  ErrorStateEkf ekf(ds.sensors.Preintegration(), ds.sensors.cams);
   const Matrix15d P0 = Matrix15d::Identity() * 1e-4;
   ekf.Initialize(StartState(ds), P0);
   size_t k = 0;
@@ -62,7 +60,7 @@ struct UpdateFixture {
 };
 UpdateFixture MakeUpdateFixture() {
   const io::AslDataset& ds = SmallDataset();
-  UpdateFixture f{ErrorStateEkf(ImuParams(ds.sensors), ds.sensors.cams), ds.vo[0][1]};
+  UpdateFixture f{ErrorStateEkf(ds.sensors.Preintegration(), ds.sensors.cams), ds.vo[0][1]};
   f.ekf.Initialize(StartState(ds), Matrix15d::Identity() * 1e-4);
   for (const ImuSample& s : ds.imu) {
     f.ekf.Propagate(s);

@@ -26,13 +26,6 @@ namespace dualspec::testing {
 inline constexpr int64_t kSecond = 1000000000;
 
 /// The filters' IMU parameters from a sensors.yaml.
-inline PreintegrationParams ImuParams(const io::SensorsConfig& s) {
-  PreintegrationParams p;
-  p.noise = s.imu;
-  p.gravity_T = s.gravity_T;
-  return p;
-}
-
 /// The ground truth as a filter state, biases included (a 9-state filter ignores them).
 inline filter::NavState TruthState(const io::GroundTruthState& g) {
   return filter::NavStateFromGroundTruth(g);

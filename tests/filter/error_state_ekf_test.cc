@@ -23,7 +23,6 @@
 namespace dualspec::filter {
 namespace {
 
-using testing::ImuParams;
 using testing::kSecond;
 using testing::MakeSyntheticData;
 using testing::SyntheticConfig;
@@ -71,7 +70,7 @@ std::pair<double, double> PropagationError(double rate_hz, double seconds) {
   c.imu_noise = false;
   c.vo_enabled = {false, false};
   const io::AslDataset ds = MakeSyntheticData(c, sensors).dataset;
-  ErrorStateEkf ekf(ImuParams(sensors), sensors.cams);
+  ErrorStateEkf ekf(sensors.Preintegration(), sensors.cams);
   ekf.Initialize(TruthState(ds.ground_truth->front()), Matrix15d::Identity() * 1e-6);
   double max_p = 0.0, max_r = 0.0;
   for (size_t k = 0; k < ds.imu.size(); ++k) {
@@ -111,7 +110,7 @@ TEST(ErrorStateEkfPropagation, TransitionMatchesPerturbedPropagation) {
   c.imu_noise = false;
   c.vo_enabled = {false, false};
   const io::AslDataset ds = MakeSyntheticData(c, sensors).dataset;
-  const PreintegrationParams params = ImuParams(sensors);
+  const PreintegrationParams params = sensors.Preintegration();
   NavState x0 = TruthState(ds.ground_truth->front());
   x0.bias.b_g = Eigen::Vector3d(0.01, -0.02, 0.005);
   x0.bias.b_a = Eigen::Vector3d(0.05, 0.02, -0.04);
@@ -183,7 +182,7 @@ TEST(ErrorStateEkfUpdate, JacobianMatchesFiniteDifferences) {
 
 TEST(ErrorStateEkfUpdate, PerfectMeasurementOfTruthLeavesStateAndShrinksCovariance) {
   const io::SensorsConfig sensors = TestSensors();
-  ErrorStateEkf ekf(ImuParams(sensors), sensors.cams);
+  ErrorStateEkf ekf(sensors.Preintegration(), sensors.cams);
   NavState x;
   x.t_ns = 5 * kSecond;
   x.R_T_I = ExpSO3<double>(Eigen::Vector3d(0.3, -1.2, 0.7));
@@ -376,7 +375,7 @@ TEST(ErrorStateEkfJoseph, CovarianceStaysSymmetricPositiveDefiniteOverLongRuns) 
     c.vo_rate_hz = 10.0;
     c.vo_offset_s = {0.0, 0.05};
     const io::AslDataset ds = MakeSyntheticData(c).dataset;
-    ErrorStateEkf ekf(ImuParams(ds.sensors), ds.sensors.cams);
+    ErrorStateEkf ekf(ds.sensors.Preintegration(), ds.sensors.cams);
     ekf.Initialize(TruthState(ds.ground_truth->front()), Matrix15d::Identity() * 1e-4);
     RunDirect(ds, &ekf, "nominal");
   }
@@ -394,7 +393,7 @@ TEST(ErrorStateEkfJoseph, CovarianceStaysSymmetricPositiveDefiniteOverLongRuns) 
     const io::AslDataset ds = MakeSyntheticData(c, sensors).dataset;
     ErrorStateEkfOptions o;
     o.gating = false;
-    ErrorStateEkf ekf(ImuParams(ds.sensors), ds.sensors.cams, o);
+    ErrorStateEkf ekf(ds.sensors.Preintegration(), ds.sensors.cams, o);
     ekf.Initialize(TruthState(ds.ground_truth->front()), Matrix15d::Identity());
     RunDirect(ds, &ekf, "ill-conditioned");
   }
@@ -499,8 +498,8 @@ TEST(ErrorStateEkfGaps, GapCarriesTheNoiseTheMissingSamplesWouldHave) {
   const io::AslDataset ds = MakeSyntheticData(c, sensors).dataset;
   Matrix15d P0 = Matrix15d::Zero();
   P0.bottomRightCorner<6, 6>().diagonal().setConstant(1e-20);
-  ErrorStateEkf continuous(ImuParams(sensors), sensors.cams);
-  ErrorStateEkf gap(ImuParams(sensors), sensors.cams);
+  ErrorStateEkf continuous(sensors.Preintegration(), sensors.cams);
+  ErrorStateEkf gap(sensors.Preintegration(), sensors.cams);
   continuous.Initialize(TruthState(ds.ground_truth->front()), P0);
   gap.Initialize(TruthState(ds.ground_truth->front()), P0);
   for (const ImuSample& s : ds.imu) ASSERT_TRUE(continuous.Propagate(s));

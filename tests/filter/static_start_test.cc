@@ -148,7 +148,7 @@ TEST(StaticStartDetector, HoldsUntilDecidedAndAGapEndsThePhase) {
 
 TEST(ErrorStateEkf, ZeroVelocityUpdateIsTheJosephFormKalmanUpdate) {
   const io::SensorsConfig sensors = testing::TestSensors();
-  ErrorStateEkf ekf(testing::ImuParams(sensors), sensors.cams);
+  ErrorStateEkf ekf(sensors.Preintegration(), sensors.cams);
   NavState x;
   x.t_ns = 1000;
   x.v_T_I = Eigen::Vector3d(0.2, -0.1, 0.05);
@@ -186,7 +186,7 @@ TEST(ErrorStateEkf, ZeroVelocityUpdateIsTheJosephFormKalmanUpdate) {
 
 TEST(ErrorStateEkf, ZeroVelocityUpdateIsGated) {
   const io::SensorsConfig sensors = testing::TestSensors();
-  ErrorStateEkf ekf(testing::ImuParams(sensors), sensors.cams);
+  ErrorStateEkf ekf(sensors.Preintegration(), sensors.cams);
   NavState x;
   x.v_T_I = Eigen::Vector3d(0.3, 0.0, 0.0);  // moving, and the filter is sure of it
   ekf.Initialize(x, 1e-4 * Matrix15d::Identity());

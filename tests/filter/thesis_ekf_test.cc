@@ -18,7 +18,6 @@
 namespace dualspec::filter {
 namespace {
 
-using testing::ImuParams;
 using testing::kSecond;
 using testing::MakeSyntheticData;
 using testing::SyntheticConfig;
@@ -33,7 +32,7 @@ double PositionErrorAfter(double rate_hz, double seconds) {
   c.imu_noise = false;
   c.vo_enabled = {false, false};
   const io::AslDataset ds = MakeSyntheticData(c, sensors).dataset;
-  ThesisEkf ekf(ImuParams(sensors), sensors.cams);
+  ThesisEkf ekf(sensors.Preintegration(), sensors.cams);
   ekf.Initialize(TruthState(ds.ground_truth->front()), Matrix15d::Identity() * 1e-6);
   double worst = 0.0;
   for (size_t k = 0; k < ds.imu.size(); ++k) {
@@ -62,7 +61,7 @@ TEST(ThesisEkf, CorrectedQuaternionKinematicsFollowsConstantRate) {
   // q_k = Omega[dt w] q_{k-1} (no identity, no 1/2) would not even stay near q.
   io::SensorsConfig sensors = TestSensors();
   sensors.gravity_T.setZero();
-  ThesisEkf ekf(ImuParams(sensors), sensors.cams);
+  ThesisEkf ekf(sensors.Preintegration(), sensors.cams);
   NavState x0;
   x0.R_T_I = ExpSO3<double>(Eigen::Vector3d(0.2, 0.1, -0.3));
   ekf.Initialize(x0, Matrix15d::Identity() * 1e-6);
@@ -82,7 +81,7 @@ TEST(ThesisEkf, ExactMeasurementsOfBothCamerasLeaveTheStateUnchanged) {
   // both cameras' lever arms, exact rows give zero residual (the thesis' A[q_T_I q_C_I]^-1 r_C^I
   // would not) and a stacked update (Appendix A case iv) changes nothing but P.
   const io::SensorsConfig sensors = TestSensors();
-  ThesisEkf ekf(ImuParams(sensors), sensors.cams);
+  ThesisEkf ekf(sensors.Preintegration(), sensors.cams);
   NavState x;
   x.t_ns = 3 * kSecond;
   x.R_T_I = ExpSO3<double>(Eigen::Vector3d(1.1, -0.4, 2.0));
@@ -128,8 +127,8 @@ TEST(ThesisEkf, StackedUpdateEqualsSequentialUpdates) {
                offset * Eigen::Vector3d(0.004, -0.002 * cam, 0.003));
     }
     const Matrix15d P0 = Matrix15d::Identity() * 1e-4;
-    ThesisEkf stacked(ImuParams(sensors), sensors.cams);
-    ThesisEkf sequential(ImuParams(sensors), sensors.cams);
+    ThesisEkf stacked(sensors.Preintegration(), sensors.cams);
+    ThesisEkf sequential(sensors.Preintegration(), sensors.cams);
     stacked.Initialize(x, P0);
     sequential.Initialize(x, P0);
     stacked.Update(rows);
@@ -143,7 +142,7 @@ TEST(ThesisEkf, StackedUpdateEqualsSequentialUpdates) {
 
 TEST(ThesisEkf, HasNoGateSoAGrossOutlierIsFused) {
   const io::SensorsConfig sensors = TestSensors();
-  ThesisEkf ekf(ImuParams(sensors), sensors.cams);
+  ThesisEkf ekf(sensors.Preintegration(), sensors.cams);
   NavState x;
   x.p_T_I = Eigen::Vector3d(-2.0, 0.0, 0.0);
   ekf.Initialize(x, Matrix15d::Identity() * 1e-4);

@@ -15,7 +15,7 @@
 namespace dualspec::smoother {
 namespace {
 
-#if defined(__GLIBC__)
+#if defined(__GLIBC__) && __GLIBC_PREREQ(2, 33)  // mallinfo2
 TEST(AllocatorPolicy, UserTunablesWin) {
   ASSERT_EQ(setenv("MALLOC_MMAP_MAX_", "65536", 1), 0);
   EXPECT_FALSE(KeepFreedMemoryForLargeSolves());
@@ -34,7 +34,9 @@ TEST(AllocatorPolicy, LargeBlocksComeFromTheHeapAndStayAfterFree) {
   const size_t mmapped_before = mallinfo2().hblkhd;
   char* block = static_cast<char*>(std::malloc(kBytes));
   ASSERT_NE(block, nullptr);
-  std::memset(block, 1, kBytes);  // touch it, as a Jacobian fill would
+  std::memset(block, 1, kBytes);                 // touch it, as a Jacobian fill would
+  const volatile char last = block[kBytes - 1];  // the block is used: not optimised away
+  EXPECT_EQ(last, 1);
   EXPECT_EQ(mallinfo2().hblkhd, mmapped_before) << "the block was mmapped";
   const size_t heap_with_block = mallinfo2().arena;
   EXPECT_GE(heap_with_block, kBytes);

@@ -193,11 +193,17 @@ TEST(SmootherOptions, ValidateNamesEveryBadOption) {
   o.gate_probability = 1.0;
   EXPECT_NE(o.Validate().find("gate_probability must be in (0, 1)"), std::string::npos);
   o = SmootherOptions();
-  o.recheck_gate_probability = 0.99;  // below the gate: the re-check would remove more
-  EXPECT_NE(o.Validate().find("recheck_gate_probability must be in [gate_probability, 1)"),
-            std::string::npos);
-  o.recheck_gate_probability = o.gate_probability;  // the old rule: allowed
+  o.recheck_gate_probability = 1.0;
+  EXPECT_NE(o.Validate().find("recheck_gate_probability must be in (0, 1)"), std::string::npos);
+  o.recheck_gate_probability = o.gate_probability;  // the former rule: one gate throughout
   EXPECT_EQ(o.Validate(), "");
+  o.gate_probability = 0.99999;  // above the re-check gate: allowed, the larger one applies
+  EXPECT_EQ(o.Validate(), "");
+  o.function_tolerance = 0.0;
+  o.relinearise_gyro_bias = -1e-4;
+  EXPECT_NE(o.Validate().find("function_tolerance must be positive"), std::string::npos);
+  EXPECT_NE(o.Validate().find("relinearise_gyro_bias must be >= 0"), std::string::npos);
+  o = SmootherOptions();
   o.window_size = 1;
   o.max_iterations = 0;
   const std::string why = o.Validate();
