@@ -2,8 +2,8 @@
 
 #include <ceres/ceres.h>
 #include <glog/logging.h>
-#include <algorithm>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <memory>

@@ -143,8 +143,8 @@ struct WindowSmoother::Impl {
     ceres::Solver::Summary summary;
     ceres::Solve(so, problem.get(), &summary);
     result->solver_iterations += static_cast<int>(summary.iterations.size());
-    if (summary.termination_type == ceres::FAILURE && result->warnings.size() < 20)
-      result->warnings.push_back("window solve failed: " + summary.message);
+    if (summary.termination_type == ceres::FAILURE)
+      Warn("window solve failed: " + summary.message, result);
   }
 
   double Chi2(int r, const WindowNode& node) const {
@@ -195,6 +195,7 @@ struct WindowSmoother::Impl {
                                   Matrix15d::Constant(std::numeric_limits<double>::quiet_NaN()));
   }
 
+  // A run's warnings, at most 20 (a long run with a recurring problem would repeat one).
   static void Warn(const std::string& what, SmootherResult* result) {
     if (result->warnings.size() < 20) result->warnings.push_back(what);
   }
@@ -246,11 +247,10 @@ struct WindowSmoother::Impl {
     Hm = 0.5 * (Hm + Hm.transpose());
     const Vector15d gm = g.tail<15>() - Hab.transpose() * Haa_ldlt.solve(Vector15d(g.head<15>()));
     const Eigen::LLT<Matrix15d> llt(Hm);
-    if (llt.info() != Eigen::Success) {
-      if (result->warnings.size() < 20)
-        result->warnings.push_back("marginal prior not positive definite at node " +
-                                   std::to_string(old.k) + "; it was regularised");
-    }
+    if (llt.info() != Eigen::Success)
+      Warn("marginal prior not positive definite at node " + std::to_string(old.k) +
+               "; it was regularised",
+           result);
     const Eigen::LLT<Matrix15d> llt_reg(
         llt.info() == Eigen::Success ? Hm : Matrix15d(Hm + 1e-9 * Matrix15d::Identity()));
     const Matrix15d W = llt_reg.matrixU();

@@ -25,7 +25,6 @@ namespace dualspec::testing {
 
 inline constexpr int64_t kSecond = 1000000000;
 
-/// The filters' IMU parameters from a sensors.yaml.
 /// The ground truth as a filter state, biases included (a 9-state filter ignores them).
 inline filter::NavState TruthState(const io::GroundTruthState& g) {
   return filter::NavStateFromGroundTruth(g);
