@@ -10,6 +10,7 @@
 #include <deque>
 #include <limits>
 #include <map>
+#include <stdexcept>
 
 #include "estimation/filter/chi_square.h"
 #include "estimation/smoother/selected_inversion.h"
@@ -25,7 +26,7 @@ ImuBias BiasOf(const NodeBlocks& n) {
 }
 
 // Jacobian (tangent space, sparse) of the given residual blocks w.r.t. the given parameter
-// blocks, and the residual vector.
+// blocks, and the residual vector. Throws when a residual cannot be evaluated (non-finite state).
 void Evaluate(ceres::Problem* problem, const std::vector<ceres::ResidualBlockId>& residuals,
               const std::vector<double*>& parameters, Eigen::SparseMatrix<double>* J,
               Eigen::VectorXd* r) {
@@ -36,7 +37,11 @@ void Evaluate(ceres::Problem* problem, const std::vector<ceres::ResidualBlockId>
   double cost = 0.0;
   std::vector<double> res;
   ceres::CRSMatrix crs;
-  CHECK(problem->Evaluate(eo, &cost, &res, nullptr, &crs));
+  if (!problem->Evaluate(eo, &cost, &res, nullptr, &crs)) {
+    throw std::runtime_error(
+        "window smoother: the residuals folded into the marginal prior could not be evaluated "
+        "(a non-finite state); check the dataset's IMU and VO rows, or use --mode batch");
+  }
   std::vector<Eigen::Triplet<double>> entries;
   entries.reserve(crs.values.size());
   for (int i = 0; i < crs.num_rows; ++i)
@@ -157,6 +162,12 @@ struct WindowSmoother::Impl {
     return res.squaredNorm();
   }
 
+  // NaN covariances: what the window reports when its information cannot be formed.
+  std::vector<Matrix15d> Unknown() const {
+    return std::vector<Matrix15d>(window.size(),
+                                  Matrix15d::Constant(std::numeric_limits<double>::quiet_NaN()));
+  }
+
   // Marginal covariances (15x15) of every window node from the information of the whole window:
   // the window is a chain like the batch, so the batch's selected inversion gives them in O(N)
   // (the dense inverse of the 165x165 information was a fifth of a window update). Where the
@@ -172,15 +183,19 @@ struct WindowSmoother::Impl {
     eo.apply_loss_function = true;
     double cost = 0.0;
     ceres::CRSMatrix jacobian;
-    CHECK(problem->Evaluate(eo, &cost, nullptr, nullptr, &jacobian));
+    if (!problem->Evaluate(eo, &cost, nullptr, nullptr, &jacobian)) {
+      Warn("window covariance at node " + std::to_string(window.front().k) +
+               ": the Jacobian could not be evaluated",
+           result);
+      return Unknown();
+    }
     ChainInformation info;
     ChainMarginals marginals;
     std::string error;
     if (!ChainInformationFromJacobian(jacobian, static_cast<int>(window.size()), 0, &info,
                                       &error)) {
       Warn("window covariance at node " + std::to_string(window.front().k) + ": " + error, result);
-      return std::vector<Matrix15d>(window.size(),
-                                    Matrix15d::Constant(std::numeric_limits<double>::quiet_NaN()));
+      return Unknown();
     }
     for (const double regularisation : {0.0, 1e-9, 1e-6}) {
       if (regularisation > 0.0) {
@@ -191,8 +206,7 @@ struct WindowSmoother::Impl {
       }
       if (ChainMarginalCovariances(info, &marginals)) return marginals.node;
     }
-    return std::vector<Matrix15d>(window.size(),
-                                  Matrix15d::Constant(std::numeric_limits<double>::quiet_NaN()));
+    return Unknown();
   }
 
   // A run's warnings, at most 20 (a long run with a recurring problem would repeat one).

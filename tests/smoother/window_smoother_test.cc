@@ -6,6 +6,8 @@
 #include <gtest/gtest.h>
 
 #include <cstdio>
+#include <limits>
+#include <stdexcept>
 
 #include "estimation/filter/ekf_runner.h"
 #include "estimation/metrics/trajectory_metrics.h"
@@ -75,6 +77,31 @@ TEST(WindowSmoother, WindowAsLongAsTheRunEqualsTheBatch) {
   const Matrix15d& Pb = batch.node_covariances.back();
   for (int i = 0; i < 15; ++i)
     EXPECT_NEAR(std::sqrt(Pw(i, i)) / std::sqrt(Pb(i, i)), 1.0, 0.1) << "component " << i;
+}
+
+TEST(WindowSmoother, NonFiniteStateThrowsInsteadOfAborting) {
+  // A non-finite initial value (no reader lets one through; a caller of the library might) makes
+  // the residuals unevaluable: the smoother must say so with an exception the CLI reports, not
+  // abort the process. The covariance it emits before that is NaN with a warning.
+  ScenarioOptions so;
+  so.duration_s = 10.0;
+  const SimulatedRendezvous sim = SimulateRendezvous(RendezvousScenario::kNominal, 2, so);
+  const filter::EkfRunResult ekf = filter::RunEkf(sim.dataset, filter::EkfRunOptions());
+  SmootherOptions options;
+  options.window_size = 3;
+  const SmootherGraph graph = BuildGraph(sim.dataset, ekf.states.front().state.t_ns, options);
+  std::vector<NodeBlocks> initial = InitialNodesFromEkf(ekf, sim.dataset, graph);
+  initial[0].speed_bias[0] = std::numeric_limits<double>::quiet_NaN();
+  WindowSmoother window(sim.dataset, graph, options);
+  EXPECT_THROW(
+      {
+        for (int k = 0; k <= options.window_size; ++k)
+          window.PushNode(k, k == 0 ? &initial[0] : nullptr);
+      },
+      std::runtime_error);
+  ASSERT_FALSE(window.Result().node_covariances.empty());
+  EXPECT_TRUE(window.Result().node_covariances.front().hasNaN());
+  EXPECT_FALSE(window.Result().warnings.empty());
 }
 
 }  // namespace
