@@ -28,6 +28,9 @@ DEFINE_double(handeye_robot_sigma_deg, 0.02, "1-sigma of the robot's pose rotati
 DEFINE_double(handeye_robot_sigma_mm, 0.1, "1-sigma of the robot's pose translation, mm");
 DEFINE_bool(handeye_thermal, true, "use the thermal images (through T_C1_C0 of the camchain)");
 DEFINE_bool(handeye_refine_extrinsic, false, "refine T_C1_C0 as well (else held)");
+DEFINE_bool(handeye_consider_calibration, true,
+            "add the camchain's intrinsics and T_C1_C0 uncertainty (its *_covariance keys, as "
+            "calibrate writes them) to the reported sigmas");
 DEFINE_double(handeye_min_pair_rotation_deg, 5.0,
               "motion pairs that rotate the flange less than this are dropped");
 // Shared with other commands, which define them (one definition per binary).
@@ -63,6 +66,7 @@ int Run() {
   options.robot_translation_sigma_mm = FLAGS_handeye_robot_sigma_mm;
   options.use_thermal = FLAGS_handeye_thermal;
   options.refine_extrinsic = FLAGS_handeye_refine_extrinsic;
+  options.consider_calibration_uncertainty = FLAGS_handeye_consider_calibration;
   options.robust_loss_px = FLAGS_robust_loss_px;
   options.pairs.min_pair_rotation_deg = FLAGS_handeye_min_pair_rotation_deg;
   const int threads = FLAGS_threads > 0
@@ -71,7 +75,10 @@ int Run() {
   options.num_threads = threads;
 
   // Every input is read and checked before anything is detected or written.
-  input.rig = io::ReadCamchain(FLAGS_camchain).rig;
+  const io::Camchain camchain = io::ReadCamchain(FLAGS_camchain);
+  input.rig = camchain.rig;
+  input.calibration_uncertainty =
+      calib::CalibrationUncertaintyFromCamchain(camchain, FLAGS_camchain);
   std::optional<CheckerboardSpec> board;
   if (!FLAGS_board.empty()) board = io::ReadBoard(FLAGS_board);
   const calib::ImageSet set = calib::ListImageSet(FLAGS_set, board);
@@ -117,6 +124,11 @@ int Run() {
   out.has_camera1 = result.has_camera1;
   if (result.has_camera1) copy(result.camera1, &out.camera1);
   copy(result.board, &out.board);
+  out.sigma_includes = result.considered;
+  if (result.extrinsic_refined) {
+    out.T_C1_C0.emplace();
+    copy(result.extrinsic, &*out.T_C1_C0);
+  }
   out.residual_rms_px = Eigen::Vector2d(result.rms_px[0], result.rms_px[1]);
   out.num_poses = result.num_poses_used;
   out.robot_sigma_rotation_deg = options.robot_rotation_sigma_deg;
@@ -142,16 +154,19 @@ DUALSPEC_REGISTER_COMMAND(
     handeye, "handeye", "hand-eye calibration of the rig on a robot (eye-in-hand or eye-to-hand)",
     "dualspec handeye --set SET --camchain FILE --out OUT [--setup eye_in_hand|eye_to_hand]\n"
     "    [--handeye_robot_sigma_deg 0.02] [--handeye_robot_sigma_mm 0.1] [--handeye_thermal]\n"
-    "    [--handeye_refine_extrinsic] [--robust_loss huber] [--board board.yaml]\n\n"
+    "    [--handeye_refine_extrinsic] [--handeye_consider_calibration] [--robust_loss huber]\n"
+    "    [--board board.yaml]\n\n"
     "Detects the board in SET/visible (and SET/thermal), pairs each image with its robot pose\n"
     "(SET/robot_poses.csv: T_B_E per stem), initialises with closed-form AX=XB (Park-Martin)\n"
     "and AX=ZB (Shah), then refines T_E_C0 and T_B_K (eye-to-hand: T_B_C0 and T_E_K) over the\n"
     "reprojection of every corner with the robot poses as noisy inputs. Writes OUT/handeye.yaml\n"
     "(T_E_C0, T_E_C1 chained through the camchain's T_C1_C0, T_B_K, 1-sigmas, residual RMS) and\n"
-    "OUT/handeye_poses.csv (per pose: residual RMS, robot correction). docs/handeye.md.",
+    "OUT/handeye_poses.csv (per pose: residual RMS, robot correction). The sigmas include the\n"
+    "camchain's own uncertainty where it gives one (calibrate writes it). docs/handeye.md.",
     {"set", "camchain", "out", "setup", "board", "handeye_robot_sigma_deg",
-     "handeye_robot_sigma_mm", "handeye_thermal", "handeye_refine_extrinsic",
-     "handeye_min_pair_rotation_deg", "robust_loss", "robust_loss_px", "threads"},
+     "handeye_consider_calibration", "handeye_robot_sigma_mm", "handeye_thermal",
+     "handeye_refine_extrinsic", "handeye_min_pair_rotation_deg", "robust_loss", "robust_loss_px",
+     "threads"},
     [] { return Run(); });
 
 }  // namespace dualspec::app

@@ -26,9 +26,9 @@ step "3. Calibrate both cameras and T_C1_C0 from the images (detection, one Cere
 "$tool" calibrate --images "$out/calib_set" --out "$out/calib" --thermal_polarity normal
 "$tool" validate --camchain "$out/calib/camchain.yaml"
 
-step "4. Hand-eye: render the rig on a robot flange (20 poses, robot noise 0.02 deg / 0.1 mm) and solve T_E_C0, T_E_C1, T_B_K"
+step "4. Hand-eye: render the same rig on a robot flange (20 poses, robot noise 0.02 deg / 0.1 mm) and solve T_E_C0, T_E_C1, T_B_K with step 3's camchain (its uncertainty enters the sigmas)"
 "$tool" simulate-handeye --out "$out/handeye_set" --seed 1
-"$tool" handeye --set "$out/handeye_set" --camchain "$out/handeye_set/truth/camchain.yaml" --out "$out/handeye"
+"$tool" handeye --set "$out/handeye_set" --camchain "$out/calib/camchain.yaml" --out "$out/handeye"
 
 step "5. Simulate a TRON-like rendezvous (nominal scenario, seed 1): IMU 200 Hz, visible and thermal VO 1 Hz"
 "$tool" simulate --scenario nominal --seed 1 --out "$out/nominal"

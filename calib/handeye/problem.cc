@@ -4,6 +4,9 @@
 #include <ceres/covariance.h>
 #include <glog/logging.h>
 
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -18,6 +21,7 @@
 #include "calib/dualspec/residuals.h"
 #include "calib/handeye/residuals.h"
 #include "calib/handeye/turned_views.h"
+#include "estimation/io/error.h"
 #include "estimation/models/camera/camera.h"
 #include "estimation/models/geometry/so3.h"
 
@@ -174,6 +178,17 @@ class HandEyeProblem {
       for (Eigen::Index k = 0; k < intrinsics.params.size(); ++k)
         intrinsics_[c][k] = intrinsics.params[k];
     }
+    const CalibrationUncertainty& u = input_.calibration_uncertainty;
+    for (int c = 0; c < kNumCameras; ++c) {
+      if (u.intrinsics[c].size() == 0) continue;
+      const Eigen::Index n = cameras_[c] ? input_.rig.cameras[c].params.size() : 0;
+      if (u.intrinsics[c].rows() != n || u.intrinsics[c].cols() != n)
+        throw HandEyeInputError(std::string(kCameraNames[c]) +
+                                ": the intrinsics covariance does not match the camera's " +
+                                std::to_string(n) + " parameters");
+    }
+    if (u.T_C1_C0 && !cameras_[1])
+      throw HandEyeInputError("a T_C1_C0 covariance was given for a rig without camera 1");
     if (cameras_[1]) E_ = ToBlock(input_.rig.T_Ci_C0[1]);
     result_.has_camera1 = cameras_[1].has_value();
     result_.T_C1_C0 = cameras_[1] ? input_.rig.T_Ci_C0[1] : SE3d();
@@ -554,6 +569,94 @@ class HandEyeProblem {
       C_xe_ = Gx * get(X_.data(), E_.data()) * Ge.transpose();
     }
     result_.extrinsic_refined = refined;
+    if (options_.consider_calibration_uncertainty) AddCalibrationUncertainty(Gx, Gz, Ge);
+  }
+
+  /// A held parameter block with a known covariance (in its tangent space).
+  struct ConsideredBlock {
+    double* block;
+    Eigen::MatrixXd covariance;
+    std::string name;
+  };
+
+  /// Consider covariance: the held intrinsics and T_C1_C0 are not estimated, but an error dc in
+  /// them moves the estimate x (every estimated block, robot poses included) by
+  /// dx = -A^-1 B dc, with A = J_x^T J_x and B = J_x^T J_c at the solution; so
+  /// Cov(x) = A^-1 + G C_c G^T and Cov(x, c) = G C_c, G = -A^-1 B. The camchain gives no
+  /// cross-covariance between its cameras' intrinsics and T_C1_C0: they are taken independent.
+  void AddCalibrationUncertainty(const Mat6& Gx, const Mat6& Gz, const Mat6& Ge) {
+    const CalibrationUncertainty& u = input_.calibration_uncertainty;
+    std::vector<ConsideredBlock> considered;
+    for (int c = 0; c < kNumCameras; ++c) {
+      if (u.intrinsics[c].size() == 0 || !problem_->HasParameterBlock(intrinsics_[c].data()))
+        continue;  // not known, or the camera's views are not in the problem
+      const Eigen::Index n = u.intrinsics[c].rows();
+      Eigen::MatrixXd C = Eigen::MatrixXd::Zero(intrinsics_[c].size(), intrinsics_[c].size());
+      C.topLeftCorner(n, n) = u.intrinsics[c];  // a radtan4 camera's k3 stays exact (0)
+      considered.push_back({intrinsics_[c].data(), C, "cam" + std::to_string(c) + " intrinsics"});
+    }
+    const bool held_extrinsic = thermal_in_problem_ && !options_.refine_extrinsic && u.T_C1_C0;
+    if (held_extrinsic) {
+      const Mat6 Ge_inv = Ge.inverse();
+      considered.push_back({E_.data(), Ge_inv * *u.T_C1_C0 * Ge_inv.transpose(), "T_C1_C0"});
+    }
+    if (considered.empty()) return;
+
+    // Jacobian over the estimated blocks, then the considered ones (made variable for it).
+    ceres::Problem::EvaluateOptions eo;
+    eo.apply_loss_function = true;
+    eo.num_threads = options_.num_threads;
+    eo.parameter_blocks = {X_.data(), Z_.data()};
+    const bool refined = thermal_in_problem_ && options_.refine_extrinsic;
+    if (refined) eo.parameter_blocks.push_back(E_.data());
+    for (StemState& stem : stems_) eo.parameter_blocks.push_back(stem.P.data());
+    const int num_estimated = 12 + (refined ? 6 : 0) + 6 * static_cast<int>(stems_.size());
+    int num_considered = 0;
+    for (const ConsideredBlock& b : considered) {
+      eo.parameter_blocks.push_back(b.block);
+      problem_->SetParameterBlockVariable(b.block);
+      num_considered += static_cast<int>(b.covariance.rows());
+    }
+    ceres::CRSMatrix crs;
+    const bool evaluated = problem_->Evaluate(eo, nullptr, nullptr, nullptr, &crs);
+    for (const ConsideredBlock& b : considered) problem_->SetParameterBlockConstant(b.block);
+    if (!evaluated || crs.num_cols != num_estimated + num_considered) {
+      result_.warnings.push_back(
+          "the calibration's uncertainty could not be added to the covariances");
+      return;
+    }
+    Eigen::MatrixXd J = Eigen::MatrixXd::Zero(crs.num_rows, crs.num_cols);
+    for (int i = 0; i < crs.num_rows; ++i)
+      for (int k = crs.rows[i]; k < crs.rows[i + 1]; ++k) J(i, crs.cols[k]) = crs.values[k];
+    const Eigen::MatrixXd Jx = J.leftCols(num_estimated);
+    const Eigen::MatrixXd A = Jx.transpose() * Jx;
+    const Eigen::MatrixXd B = Jx.transpose() * J.rightCols(num_considered);
+    const Eigen::MatrixXd G = -A.ldlt().solve(B);
+    Eigen::MatrixXd Cc = Eigen::MatrixXd::Zero(num_considered, num_considered);
+    int offset = 0;
+    for (const ConsideredBlock& b : considered) {
+      const Eigen::Index n = b.covariance.rows();
+      Cc.block(offset, offset, n, n) = b.covariance;
+      offset += static_cast<int>(n);
+    }
+    const Eigen::MatrixXd GC = G * Cc;
+    const Eigen::MatrixXd added = GC * G.transpose();
+    C_xx_ += Gx * Mat6(added.block<6, 6>(0, 0)) * Gx.transpose();
+    C_zz_ += Gz * Mat6(added.block<6, 6>(6, 6)) * Gz.transpose();
+    if (refined) {
+      C_ee_ += Ge * Mat6(added.block<6, 6>(12, 12)) * Ge.transpose();
+      C_xe_ += Gx * Mat6(added.block<6, 6>(0, 12)) * Ge.transpose();
+    }
+    if (held_extrinsic) {
+      // The held T_C1_C0 is the last considered block: its own covariance, and its correlation
+      // with X through the thermal views, enter the chained T_H_C1.
+      C_ee_ = *u.T_C1_C0;
+      C_xe_ = Gx * Mat6(GC.block<6, 6>(0, num_considered - 6)) * Ge.transpose();
+    }
+    C_xx_ = 0.5 * (C_xx_ + C_xx_.transpose());
+    C_zz_ = 0.5 * (C_zz_ + C_zz_.transpose());
+    C_ee_ = 0.5 * (C_ee_ + C_ee_.transpose());
+    for (const ConsideredBlock& b : considered) result_.considered.push_back(b.name);
   }
 
   /// Covariance of T_H_C1 = X * E^-1 by a numerical Jacobian of the composition.
@@ -586,6 +689,8 @@ class HandEyeProblem {
     result_.thermal_used = thermal_in_problem_;
     if (result_.has_camera1) {
       result_.T_C1_C0 = E;
+      result_.extrinsic.T = E;
+      result_.extrinsic.SetCovariance(C_ee_);
       result_.camera1.T = X * E.inverse();
       result_.camera1.SetCovariance(ChainedCovariance(X, E));
     }
@@ -683,6 +788,50 @@ class HandEyeProblem {
 
 }  // namespace
 
+namespace {
+
+/// An n x n covariance from a camchain list key (row-major), checked.
+Eigen::MatrixXd CovarianceFromList(const std::vector<double>& values, Eigen::Index n,
+                                   const std::string& key, const std::filesystem::path& file) {
+  const auto fail = [&](const std::string& problem) {
+    throw io::InputError(file, 0, key + ": " + problem,
+                         "write the covariance `dualspec calibrate` gives, or remove the key to "
+                         "take the calibration as exact");
+  };
+  if (static_cast<Eigen::Index>(values.size()) != n * n)
+    fail("expected " + std::to_string(n * n) + " values (" + std::to_string(n) + " x " +
+         std::to_string(n) + ", row-major), found " + std::to_string(values.size()));
+  Eigen::MatrixXd C(n, n);
+  for (Eigen::Index i = 0; i < n; ++i)
+    for (Eigen::Index j = 0; j < n; ++j) C(i, j) = values[static_cast<size_t>(i * n + j)];
+  if (!C.allFinite()) fail("non-finite values");
+  const double scale = std::max(C.diagonal().cwiseAbs().maxCoeff(), 1e-300);
+  if ((C - C.transpose()).cwiseAbs().maxCoeff() > 1e-9 * scale) fail("not symmetric");
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(C);
+  if (eig.eigenvalues().minCoeff() < -1e-9 * scale) fail("not positive semi-definite");
+  return 0.5 * (C + C.transpose());
+}
+
+}  // namespace
+
+CalibrationUncertainty CalibrationUncertaintyFromCamchain(const io::Camchain& camchain,
+                                                          const std::filesystem::path& file) {
+  CalibrationUncertainty u;
+  const size_t cameras = std::min<size_t>(camchain.rig.cameras.size(), kNumCameras);
+  for (size_t c = 0; c < cameras && c < camchain.extras.size(); ++c) {
+    const auto& lists = camchain.extras[c].lists;
+    const std::string cam = "cam" + std::to_string(c);
+    if (const auto it = lists.find("intrinsics_covariance"); it != lists.end())
+      u.intrinsics[c] = CovarianceFromList(it->second, camchain.rig.cameras[c].params.size(),
+                                           cam + ".intrinsics_covariance", file);
+    if (c == 1) {
+      if (const auto it = lists.find("T_cn_cnm1_covariance"); it != lists.end())
+        u.T_C1_C0 = Mat6(CovarianceFromList(it->second, 6, cam + ".T_cn_cnm1_covariance", file));
+    }
+  }
+  return u;
+}
+
 void TransformEstimate::SetCovariance(const Eigen::Matrix<double, 6, 6>& c) {
   covariance = c;
   const Eigen::Matrix<double, 6, 1> sigma = c.diagonal().cwiseMax(0.0).cwiseSqrt();
@@ -776,6 +925,13 @@ std::string SummarizeHandEye(const HandEyeResult& r) {
     s << ", camera 1 " << Fixed(r.rms_px[1], 3) << " px (" << r.num_points[1] << " points)";
   s << "; robot corrections RMS " << Fixed(r.robot_rotation_rms_deg, 4) << " deg / "
     << Fixed(r.robot_translation_rms_mm, 3) << " mm\n";
+  if (r.considered.empty()) {
+    s << "  sigmas take the camchain's calibration as exact (no covariance for what is held)\n";
+  } else {
+    s << "  sigmas include the camchain's uncertainty of:";
+    for (size_t k = 0; k < r.considered.size(); ++k) s << (k ? ", " : " ") << r.considered[k];
+    s << "\n";
+  }
   for (const std::string& w : r.warnings) s << "  warning: " << w << "\n";
   return s.str();
 }

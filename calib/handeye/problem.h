@@ -6,6 +6,7 @@
 
 #include <Eigen/Core>
 #include <array>
+#include <filesystem>
 #include <map>
 #include <optional>
 #include <string>
@@ -14,6 +15,7 @@
 #include "calib/detect/board_observation.h"
 #include "calib/dualspec/problem.h"
 #include "calib/handeye/closed_form.h"
+#include "estimation/io/camchain.h"
 #include "estimation/io/robot_poses.h"
 #include "estimation/models/board/checkerboard.h"
 #include "estimation/models/camera/camera_intrinsics.h"
@@ -49,6 +51,26 @@ struct HandEyeView {
 std::vector<HandEyeView> ViewsFromDetections(const std::vector<BoardObservation>& observations,
                                              const CheckerboardSpec& board);
 
+/// Uncertainty of the camchain's calibration, as `dualspec calibrate` writes it
+/// (intrinsics_covariance per camera, T_cn_cnm1_covariance on cam1). The hand-eye solve holds
+/// the intrinsics (and T_C1_C0 unless refined) at the camchain's values; with
+/// HandEyeOptions::consider_calibration_uncertainty their uncertainty is added to the reported
+/// covariances (a consider covariance, docs/handeye.md): the estimates do not change.
+struct CalibrationUncertainty {
+  /// Per camera: covariance of [fx, fy, cx, cy, distortion...] in the camchain's order (n x n,
+  /// n = 4 + the camera's distortion coefficients); empty = not known.
+  std::array<Eigen::MatrixXd, 2> intrinsics;
+  /// Covariance of T_C1_C0 as [phi; p] with R_true = R Exp(phi), p_true = p + dp.
+  std::optional<Eigen::Matrix<double, 6, 6>> T_C1_C0;
+  bool empty() const { return intrinsics[0].size() == 0 && intrinsics[1].size() == 0 && !T_C1_C0; }
+};
+
+/// The calibration uncertainty in a camchain's extra keys (absent keys: not known).
+/// io::InputError naming `file` and the key for a wrong size, non-finite values, or a matrix
+/// that is not symmetric positive semi-definite.
+CalibrationUncertainty CalibrationUncertaintyFromCamchain(const io::Camchain& camchain,
+                                                          const std::filesystem::path& file);
+
 struct HandEyeInput {
   HandEyeSetup setup = HandEyeSetup::kEyeInHand;
   /// cam0 visible, optionally cam1 thermal with T_Ci_C0[1] = T_C1_C0 (from the camchain).
@@ -59,6 +81,8 @@ struct HandEyeInput {
   /// the views (HandEyeView::may_be_turned) whose corners were numbered from the other end from
   /// the robot motion and turns them back (turned_views.h); without, orders are taken as given.
   std::optional<Eigen::Vector3d> board_centre_K;
+  /// What is known of the camchain's own uncertainty (see CalibrationUncertainty).
+  CalibrationUncertainty calibration_uncertainty;
 };
 
 /// The centre of the board's inner-corner lattice, about which a half turn maps it onto itself.
@@ -70,6 +94,9 @@ struct HandEyeOptions {
   double robot_translation_sigma_mm = 0.1;
   bool use_thermal = true;        ///< use camera-1 views (through T_C1_C0) when there are any
   bool refine_extrinsic = false;  ///< free T_C1_C0 (else held at the camchain's value)
+  /// Add the uncertainty of the held intrinsics and T_C1_C0 (HandEyeInput::calibration_uncertainty)
+  /// to the reported covariances.
+  bool consider_calibration_uncertainty = true;
   RobustLoss robust_loss = RobustLoss::kHuber;
   double robust_loss_px = 1.0;
   /// Corner 1-sigma when a view gives none (px); with estimate_noise only relative weights matter.
@@ -132,8 +159,13 @@ struct HandEyeResult {
   TransformEstimate board;
   /// T_C1_C0 as used (held or refined) and whether it was refined.
   SE3d T_C1_C0;
+  /// The same with its covariance (refined: the solve's; held: the camchain's when considered).
+  TransformEstimate extrinsic;
   bool extrinsic_refined = false;
   bool thermal_used = false;
+  /// The held calibration whose uncertainty the covariances include: "cam0 intrinsics",
+  /// "cam1 intrinsics", "T_C1_C0" (empty: the covariances take the calibration as exact).
+  std::vector<std::string> considered;
 
   /// Closed-form values (for comparison): AX=XB (Park-Martin) and AX=ZB (Shah).
   SE3d X_park;

@@ -45,19 +45,37 @@ std::string Field(std::string text) {
 HandEyeCalibration ReadHandEye(const std::filesystem::path& file) {
   const YamlNode root = YamlNode::LoadFile(file);
   HandEyeCalibration c;
-  const YamlNode setup = root.Get("setup", "add setup: eye_in_hand or eye_to_hand");
-  const std::string name = setup.AsString();
-  if (name == "eye_in_hand") {
-    c.eye_in_hand = true;
-  } else if (name == "eye_to_hand") {
-    c.eye_in_hand = false;
+  // setup is ours; a file without it (the spec's keys only, another tool's) is told by its keys.
+  if (const auto setup = root.Find("setup")) {
+    const std::string name = setup->AsString();
+    if (name == "eye_in_hand") {
+      c.eye_in_hand = true;
+    } else if (name == "eye_to_hand") {
+      c.eye_in_hand = false;
+    } else {
+      setup->Fail("unknown setup '" + name + "'", "write setup: eye_in_hand or eye_to_hand");
+    }
   } else {
-    setup.Fail("unknown setup '" + name + "'", "write setup: eye_in_hand or eye_to_hand");
+    c.eye_in_hand = !root.Has("T_B_C0");
   }
   c.camera0 = ReadTransform(root, c.Camera0Key());
   c.board = ReadTransform(root, c.BoardKey());
   c.has_camera1 = root.Has(c.Camera1Key());
   if (c.has_camera1) c.camera1 = ReadTransform(root, c.Camera1Key());
+  if (root.Has("T_C1_C0")) c.T_C1_C0 = ReadTransform(root, "T_C1_C0");
+  if (const auto includes = root.Find("sigma_includes")) {
+    std::string text = includes->AsString();
+    if (text != "none") {
+      for (size_t start = 0; start <= text.size();) {
+        const size_t comma = std::min(text.find(',', start), text.size());
+        std::string item = text.substr(start, comma - start);
+        item.erase(0, item.find_first_not_of(' '));
+        item.erase(item.find_last_not_of(' ') + 1);
+        if (!item.empty()) c.sigma_includes.push_back(item);
+        start = comma + 1;
+      }
+    }
+  }
   if (const auto rms = root.Find("residual_rms_px")) {
     const std::vector<double> v = rms->AsDoubles(2);
     c.residual_rms_px = Eigen::Vector2d(v[0], v[1]);
@@ -80,6 +98,11 @@ void WriteHandEye(const std::filesystem::path& file, const HandEyeCalibration& c
   yaml.Matrix(0, c.Camera0Key(), c.camera0.T.Matrix());
   if (c.has_camera1) yaml.Matrix(0, c.Camera1Key(), c.camera1.T.Matrix());
   yaml.Matrix(0, c.BoardKey(), c.board.T.Matrix());
+  if (c.T_C1_C0) {
+    yaml.Comment("T_C1_C0 as refined here (T_" + std::string(c.eye_in_hand ? "E" : "B") +
+                 "_C1 is chained through it, not through the camchain's)");
+    yaml.Matrix(0, "T_C1_C0", c.T_C1_C0->T.Matrix());
+  }
   yaml.Comment(
       "1-sigma: rotation (deg) of phi with R_true = R Exp(phi), translation (mm), per axis");
   yaml.Key(0, "sigma");
@@ -91,6 +114,11 @@ void WriteHandEye(const std::filesystem::path& file, const HandEyeCalibration& c
   sigma(c.Camera0Key(), c.camera0);
   if (c.has_camera1) sigma(c.Camera1Key(), c.camera1);
   sigma(c.BoardKey(), c.board);
+  if (c.T_C1_C0) sigma("T_C1_C0", *c.T_C1_C0);
+  std::string includes;
+  for (const std::string& item : c.sigma_includes)
+    includes += (includes.empty() ? "" : ", ") + item;
+  yaml.String(0, "sigma_includes", includes.empty() ? "none" : includes);
   yaml.Numbers(0, "residual_rms_px", {c.residual_rms_px.x(), c.residual_rms_px.y()});
   yaml.Integer(0, "num_poses", c.num_poses);
   yaml.Key(0, "robot_sigma");

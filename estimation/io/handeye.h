@@ -6,15 +6,19 @@
 //   - [r11, r12, r13, tx]  ...
 //   T_E_C1: ...                        # eye-to-hand: T_B_C1   (chained through T_C1_C0; optional)
 //   T_B_K: ...                         # eye-to-hand: T_E_K    (board in the world frame W)
+//   T_C1_C0: ...                       # only when refined by the hand-eye solve
 //   sigma:                             # 1-sigma: rotation (deg) of phi with R_true = R Exp(phi),
 //     T_E_C0: {rotation_deg: [x, y, z], translation_mm: [x, y, z]}   translation (mm)
 //     ...
+//   sigma_includes: cam0 intrinsics, T_C1_C0   # held calibration whose uncertainty the sigmas
+//                                      # include ("none": taken as exact)
 //   residual_rms_px: [cam0, cam1]      # final reprojection RMS per camera (0: not used)
 //   num_poses: 20
 #pragma once
 
 #include <Eigen/Core>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -34,6 +38,10 @@ struct HandEyeCalibration {
   bool has_camera1 = false;
   HandEyeTransform camera1;  ///< T_E_C1 or T_B_C1
   HandEyeTransform board;    ///< T_B_K or T_E_K
+  /// T_C1_C0 when the hand-eye solve refined it (camera1 is chained through this one).
+  std::optional<HandEyeTransform> T_C1_C0;
+  /// The held calibration whose uncertainty the sigmas include ("cam0 intrinsics", "T_C1_C0").
+  std::vector<std::string> sigma_includes;
   Eigen::Vector2d residual_rms_px = Eigen::Vector2d::Zero();
   int num_poses = 0;
   double robot_sigma_rotation_deg = 0.0;  ///< the robot prior used (0: unknown)
@@ -45,7 +53,8 @@ struct HandEyeCalibration {
   std::string BoardKey() const { return eye_in_hand ? "T_B_K" : "T_E_K"; }
 };
 
-/// InputError (file:line, key) for a missing or unknown setup, a missing or non-rigid matrix, or
+/// InputError (file:line, key) for an unknown setup (a file without `setup` is eye-to-hand when
+/// it has T_B_C0, else eye-in-hand), a missing or non-rigid matrix, or
 /// malformed sigmas. Sigma entries are optional (0 when absent).
 HandEyeCalibration ReadHandEye(const std::filesystem::path& file);
 /// Writes atomically; OutputError for non-finite values.

@@ -6,7 +6,9 @@
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <vector>
 
+#include "estimation/io/camchain.h"
 #include "estimation/io/csv.h"
 #include "estimation/io/handeye.h"
 #include "estimation/io/robot_poses.h"
@@ -125,6 +127,49 @@ TEST(HandEyeCommand, BadInputWritesNothing) {
   EXPECT_EQ(run.exit_code, 2) << run.output;
   EXPECT_NE(run.output.find("robot_poses.csv:2"), std::string::npos) << run.output;
   EXPECT_FALSE(fs::exists(dir / "OUT4"));
+}
+
+TEST(HandEyeCommand, CamchainCovarianceWidensTheSigmas) {
+  // A camchain with calibrate's intrinsics_covariance on cam0 (visible f and c 1 px): the sigmas
+  // of T_E_C0 include it and handeye.yaml says so; a malformed covariance is refused.
+  const fs::path dir = testing::ScratchDir("cov");
+  io::Camchain chain = io::ReadCamchain(RenderedSet() / "truth" / "camchain.yaml");
+  const Eigen::Index n = chain.rig.cameras[0].params.size();
+  std::vector<double> covariance(n * n, 0.0);
+  for (Eigen::Index i = 0; i < n; ++i) covariance[i * n + i] = i < 4 ? 1.0 : 1e-6;
+  chain.extras.resize(chain.rig.cameras.size());
+  chain.extras[0].lists["intrinsics_covariance"] = covariance;
+  io::WriteCamchain(dir / "camchain.yaml", chain);
+  const auto args = [&](const fs::path& camchain, const fs::path& out) {
+    return "handeye --set='" + RenderedSet().string() + "' --camchain='" + camchain.string() +
+           "' --out='" + out.string() + "'";
+  };
+  ToolRun run = RunTool(args(dir / "camchain.yaml", dir / "OUT"), dir / "run.log");
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_NE(run.output.find("sigmas include the camchain's uncertainty of: cam0 intrinsics"),
+            std::string::npos)
+      << run.output;
+  const io::HandEyeCalibration with = io::ReadHandEye(dir / "OUT" / "handeye.yaml");
+  EXPECT_EQ(with.sigma_includes, std::vector<std::string>{"cam0 intrinsics"});
+  run = RunTool(args(RenderedSet() / "truth" / "camchain.yaml", dir / "OUT_exact"),
+                dir / "exact.log");
+  ASSERT_EQ(run.exit_code, 0) << run.output;
+  const io::HandEyeCalibration exact = io::ReadHandEye(dir / "OUT_exact" / "handeye.yaml");
+  EXPECT_TRUE(exact.sigma_includes.empty());
+  EXPECT_GT(with.camera0.sigma_translation_mm.norm(),
+            1.5 * exact.camera0.sigma_translation_mm.norm());
+  EXPECT_GT(with.camera0.sigma_rotation_deg.norm(), 1.5 * exact.camera0.sigma_rotation_deg.norm());
+  // The same estimate: considering the uncertainty changes the sigmas only.
+  EXPECT_LT(PoseDistance(with.camera0.T, exact.camera0.T).second, 1e-9);
+
+  chain.extras[0].lists["intrinsics_covariance"].pop_back();
+  io::WriteCamchain(dir / "bad_camchain.yaml", chain);
+  run = RunTool(args(dir / "bad_camchain.yaml", dir / "OUT_bad"), dir / "bad.log");
+  EXPECT_EQ(run.exit_code, 2) << run.output;
+  EXPECT_NE(run.output.find("cam0.intrinsics_covariance: expected " + std::to_string(n * n)),
+            std::string::npos)
+      << run.output;
+  EXPECT_FALSE(fs::exists(dir / "OUT_bad"));
 }
 
 TEST(HandEyeCommand, WrongCommandLine) {

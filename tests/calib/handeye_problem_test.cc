@@ -10,8 +10,11 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/eigen.hpp>
 
+#include <array>
 #include <cmath>
 #include <random>
+#include <string>
+#include <vector>
 
 #include "calib/handeye/simulation.h"
 #include "estimation/models/camera/camera.h"
@@ -143,6 +146,90 @@ TEST(HandEyeProblem, RobotNoiseIsNotForcedIntoTheCamera) {
             << ", robot forced exact " << ef.cwiseAbs().maxCoeff() << "\n";
   EXPECT_GT(ef.cwiseAbs().maxCoeff(), 2.0 * e.cwiseAbs().maxCoeff());
   EXPECT_GT(PoseDistance(f.camera0.T, sim.X).second, PoseDistance(r.camera0.T, sim.X).second);
+}
+
+/// A covariance with the given 1-sigmas and correlation `rho` between neighbouring entries of
+/// the pairs (0, 1) and (2, 3) (fx-fy and cx-cy are correlated in a real calibration).
+Eigen::MatrixXd CalibrationCovariance(const std::vector<double>& sigma, double rho) {
+  const Eigen::Index n = static_cast<Eigen::Index>(sigma.size());
+  Eigen::MatrixXd C = Eigen::MatrixXd::Zero(n, n);
+  for (Eigen::Index i = 0; i < n; ++i) C(i, i) = sigma[i] * sigma[i];
+  for (Eigen::Index i : {0, 2}) {
+    if (i + 1 >= n) continue;
+    C(i, i + 1) = C(i + 1, i) = rho * sigma[i] * sigma[i + 1];
+  }
+  return C;
+}
+
+/// One draw from N(0, C).
+Eigen::VectorXd Draw(const Eigen::MatrixXd& C, std::mt19937_64* rng) {
+  std::normal_distribution<double> normal;
+  Eigen::VectorXd z(C.rows());
+  for (Eigen::Index i = 0; i < z.size(); ++i) z[i] = normal(*rng);
+  return Eigen::MatrixXd(C.llt().matrixL()) * z;
+}
+
+TEST(HandEyeProblem, SigmasIncludeTheCamchainsUncertainty) {
+  // The camchain given to the hand-eye solve is itself an estimate. Here its intrinsics (both
+  // cameras) and T_C1_C0 are the truth plus one draw from the covariance the camchain states
+  // (levels of a modest calibration: visible f 0.8 px, c 0.6 px; thermal f 0.5 px, c 0.4 px;
+  // T_C1_C0 0.05 deg / 0.5 mm), 20 seeds of 20 eye-in-hand poses with both cameras. Taking the
+  // calibration as exact, the errors of T_E_C0 and T_E_C1 run far beyond their sigmas; with its
+  // covariance considered, RMS(error / sigma) is about 1 and the estimates are the same.
+  constexpr int kSeeds = 20;
+  std::array<double, 2> sum_exact = {0.0, 0.0}, sum_considered = {0.0, 0.0};
+  int n = 0;
+  for (uint64_t seed = 1; seed <= kSeeds; ++seed) {
+    const HandEyeSimulation sim =
+        DefaultHandEyeSimulation(HandEyeSetup::kEyeInHand, 20, 40 + seed, 160);
+    std::mt19937_64 rng(500 + seed);
+    const auto poses = SampleHandEyePoses(sim);
+    HandEyeInput input = SyntheticHandEyeInput(sim, poses, 0.15, &rng);
+    const std::array<std::vector<double>, 2> sigma = {
+        std::vector<double>{0.8, 0.8, 0.6, 0.6, 2e-3, 5e-3, 1e-4, 1e-4, 5e-3},
+        std::vector<double>{0.5, 0.5, 0.4, 0.4, 3e-3, 8e-3, 2e-4, 2e-4, 8e-3}};
+    for (int c = 0; c < 2; ++c) {
+      Eigen::VectorXd& params = input.rig.cameras[c].params;
+      const std::vector<double> s(sigma[c].begin(), sigma[c].begin() + params.size());
+      input.calibration_uncertainty.intrinsics[c] = CalibrationCovariance(s, 0.9);
+      params += Draw(input.calibration_uncertainty.intrinsics[c], &rng);
+    }
+    Eigen::Matrix<double, 6, 6> C_E = Eigen::Matrix<double, 6, 6>::Zero();
+    C_E.diagonal() << Eigen::Vector3d::Constant(std::pow(0.05 * kDeg, 2)),
+        Eigen::Vector3d::Constant(std::pow(0.5e-3, 2));
+    input.calibration_uncertainty.T_C1_C0 = C_E;
+    const SE3d T_C1_C0_true = sim.set.rig.T_Ci_C0[1];
+    const Eigen::VectorXd d = Draw(C_E, &rng);
+    input.rig.T_Ci_C0[1] =
+        SE3d(T_C1_C0_true.rotation() * ExpQuaternion(Eigen::Vector3d(d.head<3>())),
+             Eigen::Vector3d(T_C1_C0_true.translation() + d.tail<3>()));
+    const SE3d T_E_C1_true = sim.X * T_C1_C0_true.inverse();
+
+    HandEyeOptions exact;
+    exact.consider_calibration_uncertainty = false;
+    const HandEyeResult re = SolveHandEye(input, exact);
+    const HandEyeResult rc = SolveHandEye(input, HandEyeOptions());
+    EXPECT_TRUE(re.considered.empty());
+    EXPECT_EQ(rc.considered,
+              (std::vector<std::string>{"cam0 intrinsics", "cam1 intrinsics", "T_C1_C0"}));
+    EXPECT_LT(PoseDistance(re.camera0.T, rc.camera0.T).second, 1e-9);
+    for (int k = 0; k < 2; ++k) {
+      const SE3d& truth = k == 0 ? sim.X : T_E_C1_true;
+      sum_exact[k] += NormalizedError(k == 0 ? re.camera0 : re.camera1, truth).squaredNorm();
+      sum_considered[k] += NormalizedError(k == 0 ? rc.camera0 : rc.camera1, truth).squaredNorm();
+    }
+    n += 6;
+  }
+  for (int k = 0; k < 2; ++k) {
+    const double rms_exact = std::sqrt(sum_exact[k] / n);
+    const double rms_considered = std::sqrt(sum_considered[k] / n);
+    std::cout << "T_E_C" << k << " RMS(error/sigma) over " << kSeeds
+              << " seeds: calibration taken as exact " << rms_exact << ", its covariance "
+              << "considered " << rms_considered << "\n";
+    EXPECT_GT(rms_exact, 2.0) << k;
+    EXPECT_GE(rms_considered, 0.7) << k;
+    EXPECT_LE(rms_considered, 1.4) << k;
+  }
 }
 
 /// T_E_C0 of the best of OpenCV's five cv::calibrateHandEye methods (rotation and translation

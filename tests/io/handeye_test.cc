@@ -29,6 +29,8 @@ void ExpectSame(const HandEyeTransform& a, const HandEyeTransform& b) {
   EXPECT_EQ(a.sigma_translation_mm, b.sigma_translation_mm);
 }
 
+constexpr char kIdentity[] = "\n- [1, 0, 0, 0]\n- [0, 1, 0, 0]\n- [0, 0, 1, 0]\n- [0, 0, 0, 1]\n";
+
 TEST(HandEyeYaml, RoundTripBothSetups) {
   const auto dir = dualspec::testing::ScratchDir("he");
   for (const bool eye_in_hand : {true, false}) {
@@ -42,6 +44,10 @@ TEST(HandEyeYaml, RoundTripBothSetups) {
     c.num_poses = 21;
     c.robot_sigma_rotation_deg = 0.02;
     c.robot_sigma_translation_mm = 0.1;
+    if (eye_in_hand) {
+      c.sigma_includes = {"cam0 intrinsics", "T_C1_C0"};
+      c.T_C1_C0 = Transform(0.01, {0, 0, 1}, {-0.04, 0.0, 0.001}, 0.0004);
+    }
     const auto file = dir / (eye_in_hand ? "in.yaml" : "to.yaml");
     WriteHandEye(file, c);
     const std::string text = ReadText(file);
@@ -58,10 +64,28 @@ TEST(HandEyeYaml, RoundTripBothSetups) {
     EXPECT_EQ(back.num_poses, 21);
     EXPECT_EQ(back.robot_sigma_rotation_deg, 0.02);
     EXPECT_EQ(back.robot_sigma_translation_mm, 0.1);
+    EXPECT_EQ(back.sigma_includes, c.sigma_includes);
+    ASSERT_EQ(back.T_C1_C0.has_value(), c.T_C1_C0.has_value());
+    if (c.T_C1_C0) ExpectSame(*back.T_C1_C0, *c.T_C1_C0);
+    EXPECT_NE(text.find(eye_in_hand ? "sigma_includes: \"cam0 intrinsics, T_C1_C0\""
+                                    : "sigma_includes: none"),
+              std::string::npos)
+        << text;
   }
 }
 
-constexpr char kIdentity[] = "\n- [1, 0, 0, 0]\n- [0, 1, 0, 0]\n- [0, 0, 1, 0]\n- [0, 0, 0, 1]\n";
+TEST(HandEyeYaml, FileWithoutSetupIsToldByItsKeys) {
+  // The spec's keys only (another tool's file): no setup, no sigmas.
+  const auto dir = dualspec::testing::ScratchDir("he");
+  const auto file = dir / "handeye.yaml";
+  WriteText(file, std::string("T_E_C0:") + kIdentity + "T_B_K:" + kIdentity);
+  EXPECT_TRUE(ReadHandEye(file).eye_in_hand);
+  WriteText(file, std::string("T_B_C0:") + kIdentity + "T_E_K:" + kIdentity);
+  const HandEyeCalibration to = ReadHandEye(file);
+  EXPECT_FALSE(to.eye_in_hand);
+  EXPECT_TRUE(to.sigma_includes.empty());
+  EXPECT_FALSE(to.T_C1_C0.has_value());
+}
 
 TEST(HandEyeYaml, MalformedInput) {
   const auto dir = dualspec::testing::ScratchDir("he");
