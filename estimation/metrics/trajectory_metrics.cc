@@ -5,11 +5,11 @@
 #include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
-#include <iomanip>
 #include <limits>
 #include <sstream>
 
 #include "estimation/filter/chi_square.h"
+#include "estimation/io/numbers.h"
 #include "estimation/models/geometry/so3.h"
 
 namespace dualspec::metrics {
@@ -174,27 +174,28 @@ std::pair<double, double> MeanChiSquareBand(int dof, size_t n, double probabilit
 }
 
 std::string FormatMetricsYaml(const EkfMetrics& m) {
+  // Floats as YAML 1.1 readers see floats ("1.0e-05", not "1e-05"), exactly.
+  const auto number = [](double v) { return io::FormatYamlDouble(v); };
   std::ostringstream o;
-  o << std::setprecision(9);
   const AteResult& a = m.ate;
   o << "# dualspec estimate: accuracy against ground truth (docs/ekf.md, \"Outputs\").\n"
     << "# No alignment: T is the target frame and the estimate is absolute in it.\n"
     << "ate:\n"
     << "  poses: " << a.count << "\n"
     << "  poses_outside_ground_truth: " << a.skipped << "\n"
-    << "  position_rms_m: " << a.position_rms_m << "\n"
-    << "  position_max_m: " << a.position_max_m << "\n"
-    << "  rotation_rms_deg: " << a.rotation_rms_deg << "\n"
-    << "  rotation_max_deg: " << a.rotation_max_deg << "\n"
+    << "  position_rms_m: " << number(a.position_rms_m) << "\n"
+    << "  position_max_m: " << number(a.position_max_m) << "\n"
+    << "  rotation_rms_deg: " << number(a.rotation_rms_deg) << "\n"
+    << "  rotation_max_deg: " << number(a.rotation_max_deg) << "\n"
     << "  final_timestamp_ns: " << a.final_t_ns << "\n"
-    << "  final_position_error_m: " << a.final_position_error_m << "\n"
-    << "  final_rotation_error_deg: " << a.final_rotation_error_deg << "\n";
-  const auto block = [&o](const char* name, const NeesStats& s) {
+    << "  final_position_error_m: " << number(a.final_position_error_m) << "\n"
+    << "  final_rotation_error_deg: " << number(a.final_rotation_error_deg) << "\n";
+  const auto block = [&o, &number](const char* name, const NeesStats& s) {
     o << "  " << name << ":\n"
       << "    dof: " << s.dof << "\n"
       << "    samples: " << s.count << "\n"
-      << "    mean: " << s.mean << "\n"
-      << "    fraction_in_95: " << s.fraction_in_95 << "\n";
+      << "    mean: " << number(s.mean) << "\n"
+      << "    fraction_in_95: " << number(s.fraction_in_95) << "\n";
   };
   o << "nees:\n"
     << "  skipped: " << m.nees.skipped << "\n";

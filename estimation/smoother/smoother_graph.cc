@@ -9,6 +9,8 @@
 #include <sstream>
 #include <utility>
 
+#include "estimation/io/numbers.h"
+
 namespace dualspec::smoother {
 namespace {
 
@@ -331,19 +333,13 @@ Eigen::Matrix<double, 7, 1> CalibrationSigmas(const SmootherResult& r, int c) {
   return s;
 }
 
-std::string YamlNumber(double v) {
-  if (std::isnan(v)) return ".nan";
-  std::ostringstream out;
-  out.precision(9);
-  out << v;
-  return out.str();
-}
+// Floats as YAML 1.1 readers (PyYAML, Kalibr) see floats, exactly, ".nan" for an unknown sigma.
+std::string YamlNumber(double v) { return io::FormatYamlDouble(v); }
 
 }  // namespace
 
 std::string FormatCalibrationYaml(const SmootherResult& result) {
   std::ostringstream out;
-  out.precision(9);
   out << "# " << result.name
       << ": camera-IMU calibration as used (estimated: with 1-sigma; otherwise sensors.yaml)\n";
   for (int c = 0; c < io::kDatasetCameras; ++c) {
@@ -353,14 +349,15 @@ std::string FormatCalibrationYaml(const SmootherResult& result) {
     out << "  T_imu_cam:\n";
     const Eigen::Matrix4d M = result.T_I_C[c].Matrix();
     for (int i = 0; i < 4; ++i)
-      out << "  - [" << M(i, 0) << ", " << M(i, 1) << ", " << M(i, 2) << ", " << M(i, 3) << "]\n";
+      out << "  - [" << YamlNumber(M(i, 0)) << ", " << YamlNumber(M(i, 1)) << ", "
+          << YamlNumber(M(i, 2)) << ", " << YamlNumber(M(i, 3)) << "]\n";
     out << "  sigma_rotation_rad: [" << YamlNumber(s[0]) << ", " << YamlNumber(s[1]) << ", "
         << YamlNumber(s[2]) << "]\n";
     out << "  sigma_position_m: [" << YamlNumber(s[3]) << ", " << YamlNumber(s[4]) << ", "
         << YamlNumber(s[5]) << "]\n";
     out << "  time_offset_estimated: " << (result.time_offset_estimated[c] ? "true" : "false")
         << "\n";
-    out << "  timeshift_cam_imu_s: " << result.time_offset_s[c]
+    out << "  timeshift_cam_imu_s: " << YamlNumber(result.time_offset_s[c])
         << "  # t_imu = t_cam + timeshift\n";
     out << "  timeshift_sigma_s: " << YamlNumber(s[6]) << "\n";
   }

@@ -183,6 +183,12 @@ TEST(MetricsYaml, HasTheDocumentedKeys) {
        {"ate:", "position_rms_m: 0.0123", "rotation_rms_deg:", "final_position_error_m:", "nees:",
         "full:", "dof: 15", "attitude:", "position:", "velocity:", "fraction_in_95:"})
     EXPECT_NE(yaml.find(key), std::string::npos) << key;
+  // Floats a YAML 1.1 reader (PyYAML) takes for floats: "1.0e-05", never "1e-05" (a string there).
+  m.ate.rotation_rms_deg = 1e-5;
+  m.ate.position_max_m = 2.0;
+  const std::string small = FormatMetricsYaml(m);
+  EXPECT_NE(small.find("rotation_rms_deg: 1.0e-05"), std::string::npos) << small;
+  EXPECT_NE(small.find("position_max_m: 2.0\n"), std::string::npos) << small;
 }
 
 }  // namespace

@@ -187,6 +187,31 @@ TEST(SmootherGraph, RunRecordPassesThroughTheNodes) {
   EXPECT_EQ(run.counts.imu_before_init, static_cast<int>(g.node_imu.front()));
 }
 
+TEST(CalibrationYaml, FloatsAreYamlFloatsAndRoundTripExactly) {
+  // PyYAML (Kalibr) reads "1e-05" as a string and "0" as an integer: every number is written as
+  // a float with a '.' and a signed exponent, shortest exact text; an unknown sigma is .nan.
+  SmootherResult r;
+  r.name = "batch smoother";
+  r.T_I_C[1] = SE3d(Eigen::Quaterniond(Eigen::AngleAxisd(0.1, Eigen::Vector3d::UnitZ())),
+                    Eigen::Vector3d(0.1, -0.02, 1e-5));
+  r.extrinsic_estimated[1] = true;
+  r.time_offset_estimated[1] = true;
+  r.time_offset_s[1] = -0.0401234567891;
+  r.time_offset_sigma_s[1] = 1e-5;
+  r.calibration_sigma_available = true;
+  r.T_I_C_covariance[1] = Matrix6d::Identity() * 1e-8;
+  const std::string yaml = FormatCalibrationYaml(r);
+  for (const char* expected :
+       {"  - [1.0, 0.0, 0.0, 0.0]", "timeshift_cam_imu_s: -0.0401234567891", "1.0e-05]",
+        "timeshift_sigma_s: 1.0e-05", "sigma_rotation_rad: [1.0e-04, 1.0e-04, 1.0e-04]",
+        "timeshift_cam_imu_s: 0.0  #"})
+    EXPECT_NE(yaml.find(expected), std::string::npos) << expected << "\n" << yaml;
+  EXPECT_EQ(yaml.find(" 1e-"), std::string::npos) << yaml;
+  r.calibration_sigma_available = false;  // the covariances failed
+  const std::string unknown = FormatCalibrationYaml(r);
+  EXPECT_NE(unknown.find("sigma_rotation_rad: [.nan, .nan, .nan]"), std::string::npos) << unknown;
+}
+
 TEST(SmootherOptions, ValidateNamesEveryBadOption) {
   EXPECT_EQ(SmootherOptions().Validate(), "");
   SmootherOptions o;
