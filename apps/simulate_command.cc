@@ -78,6 +78,8 @@ int Run() {
   options.duration_s = FLAGS_duration;
   if (!ParseVector3(FLAGS_gravity, &options.gravity_T))
     return Usage("--gravity must be three numbers gx,gy,gz (got '" + FLAGS_gravity + "')");
+  if (options.gravity_T.norm() > io::kMaxGravity)
+    return Usage("--gravity must be a gravity (|g| <= 100 m/s^2), got '" + FLAGS_gravity + "'");
   const ScenarioSetup setup = MakeScenarioSetup(*scenario, options);
   const std::string why = setup.Validate();
   if (!why.empty()) return Usage(why);

@@ -34,8 +34,8 @@ void PrintCamchain(const std::string& path) {
               << " cy=" << c.params[3] << "\n";
     if (i > 0) {
       const auto [angle, distance] = PoseDistance(SE3d(), chain.rig.T_Ci_C0[i]);
-      std::cout << "        T_C" << i << "_C0: rotation " << angle * 180.0 / M_PI << " deg, baseline "
-                << distance * 1000.0 << " mm\n";
+      std::cout << "        T_C" << i << "_C0: rotation " << angle * 180.0 / M_PI
+                << " deg, baseline " << distance * 1000.0 << " mm\n";
     }
   }
 }
@@ -55,12 +55,13 @@ int Run() {
   }
   if (!FLAGS_board.empty()) {
     const CheckerboardSpec board = io::ReadBoard(FLAGS_board);
-    std::cout << FLAGS_board << ": checkerboard " << board.cols << "x" << board.rows
-              << " inner corners, " << board.square_size * 1000.0 << " mm squares"
-              << (board.IsSymmetricUnder180()
-                      ? " (symmetric under a 180 degree turn: prefer a board whose cols + rows is odd)"
-                      : "")
-              << "\n";
+    std::cout
+        << FLAGS_board << ": checkerboard " << board.cols << "x" << board.rows << " inner corners, "
+        << board.square_size * 1000.0 << " mm squares"
+        << (board.IsSymmetricUnder180()
+                ? " (symmetric under a 180 degree turn: prefer a board whose cols + rows is odd)"
+                : "")
+        << "\n";
     ++checked;
   }
   if (!FLAGS_tum.empty()) {

@@ -68,18 +68,32 @@ double Positive(const YamlNode& node, const std::string& what_to_do) {
   return value;
 }
 
+/// `value` of `node` at most `limit` (a bound far beyond any real sensor: a larger value is a
+/// unit or typing error that would overflow the estimators' arithmetic).
+double AtMost(const YamlNode& node, double value, double limit, const std::string& unit) {
+  if (value > limit)
+    node.Fail(FormatDouble(value) + " " + unit + " is beyond any real IMU (at most " +
+                  FormatDouble(limit) + ")",
+              "check the value and its unit (Kalibr's imu.yaml units)");
+  return value;
+}
+
 ImuNoiseParams ReadImuNoise(const YamlNode& imu) {
   ImuNoiseParams noise;
-  noise.update_rate_hz =
-      Positive(imu.Get("update_rate", "add update_rate: <IMU rate in Hz>"), "write the rate in Hz");
-  noise.gyroscope_noise_density = NonNegative(
-      imu.Get("gyroscope_noise_density", "add gyroscope_noise_density: <rad/s/sqrt(Hz)>"));
-  noise.gyroscope_random_walk = NonNegative(
-      imu.Get("gyroscope_random_walk", "add gyroscope_random_walk: <rad/s^2/sqrt(Hz)>"));
-  noise.accelerometer_noise_density = NonNegative(
-      imu.Get("accelerometer_noise_density", "add accelerometer_noise_density: <m/s^2/sqrt(Hz)>"));
-  noise.accelerometer_random_walk = NonNegative(
-      imu.Get("accelerometer_random_walk", "add accelerometer_random_walk: <m/s^3/sqrt(Hz)>"));
+  const YamlNode rate = imu.Get("update_rate", "add update_rate: <IMU rate in Hz>");
+  noise.update_rate_hz = Positive(rate, "write the rate in Hz");
+  if (noise.update_rate_hz < kMinImuRateHz || noise.update_rate_hz > kMaxImuRateHz)
+    rate.Fail("update_rate " + FormatDouble(noise.update_rate_hz) + " Hz is outside [" +
+                  FormatDouble(kMinImuRateHz) + ", " + FormatDouble(kMaxImuRateHz) + "]",
+              "write the IMU's sample rate in Hz");
+  const auto figure = [&imu](const char* key, const char* unit, double limit) {
+    const YamlNode node = imu.Get(key, std::string("add ") + key + ": <" + unit + ">");
+    return AtMost(node, NonNegative(node), limit, unit);
+  };
+  noise.gyroscope_noise_density = figure("gyroscope_noise_density", "rad/s/sqrt(Hz)", 1.0);
+  noise.gyroscope_random_walk = figure("gyroscope_random_walk", "rad/s^2/sqrt(Hz)", 1.0);
+  noise.accelerometer_noise_density = figure("accelerometer_noise_density", "m/s^2/sqrt(Hz)", 10.0);
+  noise.accelerometer_random_walk = figure("accelerometer_random_walk", "m/s^3/sqrt(Hz)", 10.0);
   return noise;
 }
 
@@ -232,11 +246,15 @@ SensorsConfig ReadSensorsConfig(const std::filesystem::path& file) {
     if (const std::optional<YamlNode> cam = root.Find(CameraKey(c)))
       sensors.cams[c] = ReadCameraSensor(*cam);
   }
-  const std::vector<double> g = root.Get("gravity_T",
-                                         "add gravity_T: [gx, gy, gz] in m/s^2 in the target frame "
-                                         "([0, 0, 0] in free fall)")
-                                    .AsDoubles(3);
+  const YamlNode gravity = root.Get("gravity_T",
+                                    "add gravity_T: [gx, gy, gz] in m/s^2 in the target frame "
+                                    "([0, 0, 0] in free fall)");
+  const std::vector<double> g = gravity.AsDoubles(3);
   sensors.gravity_T = Eigen::Vector3d(g[0], g[1], g[2]);
+  if (sensors.gravity_T.stableNorm() > kMaxGravity)
+    gravity.Fail("|gravity_T| = " + FormatDouble(sensors.gravity_T.stableNorm()) +
+                     " m/s^2 is not a gravity (at most " + FormatDouble(kMaxGravity) + ")",
+                 "write gravity in the target frame in m/s^2 (about 9.81 on Earth)");
   return sensors;
 }
 
@@ -255,6 +273,18 @@ std::vector<ImuSample> ReadImuCsv(const std::filesystem::path& file) {
     order.Check(row, sample.t_ns);
     sample.gyro = ReadVector3(row, 1);
     sample.accel = ReadVector3(row, 4);
+    for (int k = 0; k < 3; ++k) {
+      if (std::abs(sample.gyro[k]) > kMaxImuRate)
+        row.Fail(row.DescribeColumn(1 + k) + ": " + FormatDouble(sample.gyro[k]) +
+                     " rad/s is beyond any gyroscope's range (|w| <= " + FormatDouble(kMaxImuRate) +
+                     ")",
+                 "remove or fix the row");
+      if (std::abs(sample.accel[k]) > kMaxImuSpecificForce)
+        row.Fail(row.DescribeColumn(4 + k) + ": " + FormatDouble(sample.accel[k]) +
+                     " m/s^2 is beyond any accelerometer's range (|a| <= " +
+                     FormatDouble(kMaxImuSpecificForce) + ")",
+                 "remove or fix the row");
+    }
     imu.push_back(sample);
   }
   return imu;

@@ -26,6 +26,14 @@ namespace dualspec::io {
 /// Cameras of the dataset: 0 visible (vo0, cam0), 1 thermal (vo1, cam1).
 inline constexpr int kDatasetCameras = 2;
 
+/// Plausibility limits of the readers: far beyond any real sensor, so a value past them is a
+/// unit or typing error (which would otherwise overflow the estimators' arithmetic).
+inline constexpr double kMinImuRateHz = 1.0;
+inline constexpr double kMaxImuRateHz = 1e5;
+inline constexpr double kMaxImuRate = 100.0;            ///< rad/s per axis
+inline constexpr double kMaxImuSpecificForce = 2000.0;  ///< m/s^2 per axis (~200 g)
+inline constexpr double kMaxGravity = 100.0;            ///< m/s^2
+
 /// One VO output: the pose of camera C in the target frame, T_T_C, measured at t_ns.
 struct VoMeasurement {
   int64_t t_ns = 0;

@@ -66,9 +66,10 @@ CheckerboardSpec ReadBoard(const std::filesystem::path& file) {
                                      : ReadOwnLayout(root, &nodes);
   const std::string problem = board.Validate();
   if (!problem.empty()) {
-    const YamlNode& culprit = board.cols < 2   ? *nodes.cols
-                              : board.rows < 2 ? *nodes.rows
-                                               : *nodes.square_size;
+    const auto outside = [](int n) { return n < 2 || n > CheckerboardSpec::kMaxInnerCorners; };
+    const YamlNode& culprit = outside(board.cols)   ? *nodes.cols
+                              : outside(board.rows) ? *nodes.rows
+                                                    : *nodes.square_size;
     culprit.Fail(problem,
                  "count inner corners (where four squares meet), not squares; give sizes in m");
   }

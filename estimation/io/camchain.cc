@@ -114,8 +114,9 @@ CameraIntrinsics ReadCamera(const YamlNode& cam, CamchainExtras* extras) {
 
   const YamlNode resolution = cam.Get("resolution", "add resolution: [width, height] in pixels");
   const std::vector<int64_t> size = resolution.AsInt64s(2);
-  if (size[0] <= 0 || size[1] <= 0 || size[0] > 1000000 || size[1] > 1000000) {
-    resolution.Fail("image size must be positive and at most 1000000 (got " +
+  // 30000 px a side is beyond any calibration camera; more is a typing error (and renders fail).
+  if (size[0] <= 0 || size[1] <= 0 || size[0] > 30000 || size[1] > 30000) {
+    resolution.Fail("image size must be positive and at most 30000 (got " +
                         std::to_string(size[0]) + " x " + std::to_string(size[1]) + ")",
                     "write resolution: [width, height] in pixels");
   }
@@ -174,10 +175,14 @@ Camchain ReadCamchain(const std::filesystem::path& file) {
       // Kalibr writes no T_cn_cnm1 for cam0; one that is there has nothing to refer to.
       rig.T_Ci_C0.push_back(SE3d::Identity());
     } else {
-      const SE3d T_cn_cnm1 =
+      const YamlNode node =
           cam.Get("T_cn_cnm1", "add T_cn_cnm1: the 4x4 transform from cam" + std::to_string(i - 1) +
-                                   " to " + name + " coordinates")
-              .AsTransform();
+                                   " to " + name + " coordinates");
+      const SE3d T_cn_cnm1 = node.AsTransform();
+      if (T_cn_cnm1.translation().stableNorm() > 100.0)
+        node.Fail("a baseline of " + FormatDouble(T_cn_cnm1.translation().stableNorm()) +
+                      " m is not a camera rig's (at most 100 m)",
+                  "write the translation in metres");
       rig.T_Ci_C0.push_back(T_cn_cnm1 * rig.T_Ci_C0.back());
     }
   }

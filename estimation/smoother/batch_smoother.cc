@@ -368,9 +368,7 @@ SmootherResult RunBatchSmoother(const io::AslDataset& dataset, const filter::Ekf
                                 const SmootherOptions& options) {
   const std::string why = options.Validate();
   CHECK(why.empty()) << "invalid smoother options: " << why;
-  if (dataset.imu.empty()) throw filter::EkfInputError("imu0/data.csv has no rows");
-  if (ekf.states.empty())
-    throw filter::EkfInputError("the EKF produced no state to initialise the smoother from");
+  CheckSmootherInput(dataset, ekf);
   SmootherResult result;
   result.name = "batch smoother";
   for (int c = 0; c < io::kDatasetCameras; ++c) {

@@ -68,6 +68,28 @@ std::string SmootherOptions::Validate() const {
   return s;
 }
 
+void CheckSmootherInput(const io::AslDataset& dataset, const filter::EkfRunResult& ekf) {
+  if (dataset.imu.empty()) throw filter::EkfInputError("imu0/data.csv has no rows");
+  if (ekf.states.empty())
+    throw filter::EkfInputError("the EKF produced no state to initialise the smoother from");
+  const ImuNoiseParams& noise = dataset.sensors.imu;
+  const struct {
+    const char* name;
+    double value;
+  } figures[] = {{"gyroscope_noise_density", noise.gyroscope_noise_density},
+                 {"gyroscope_random_walk", noise.gyroscope_random_walk},
+                 {"accelerometer_noise_density", noise.accelerometer_noise_density},
+                 {"accelerometer_random_walk", noise.accelerometer_random_walk}};
+  for (const auto& figure : figures) {
+    if (!(figure.value > 0.0)) {
+      throw filter::EkfInputError(
+          std::string("sensors.yaml: imu0.") + figure.name +
+          " is 0; the window and batch smoothers weight the IMU by the inverse of its noise. "
+          "Write the sensor's figure (or a small positive value), or use --mode ekf");
+    }
+  }
+}
+
 SmootherGraph BuildGraph(const io::AslDataset& dataset, int64_t t_start_ns,
                          const SmootherOptions& options) {
   CHECK(!dataset.imu.empty());

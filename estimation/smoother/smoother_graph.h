@@ -95,6 +95,11 @@ struct SmootherGraph {
 /// Places the nodes from the first IMU sample at or after t_start_ns to the last IMU sample.
 /// Rows before t_start_ns are kBeforeInit, rows outside the IMU span kNoImu, rows of a camera
 /// without a sensors.yaml section or non-finite kRejectedInvalid; the others start as kAccepted.
+/// What both smoothers need of their input, else filter::EkfInputError saying what to change: IMU
+/// rows, an EKF state to start from, and every IMU noise figure > 0 (the IMU and bias-walk
+/// residuals are whitened by their inverse; a zero is an ideal sensor only the EKF can take).
+void CheckSmootherInput(const io::AslDataset& dataset, const filter::EkfRunResult& ekf);
+
 SmootherGraph BuildGraph(const io::AslDataset& dataset, int64_t t_start_ns,
                          const SmootherOptions& options);
 

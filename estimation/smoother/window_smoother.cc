@@ -344,9 +344,7 @@ int WindowSmoother::NumNodesInWindow() const { return static_cast<int>(impl_->wi
 
 SmootherResult RunWindowSmoother(const io::AslDataset& dataset, const filter::EkfRunResult& ekf,
                                  const SmootherOptions& options) {
-  if (dataset.imu.empty()) throw filter::EkfInputError("imu0/data.csv has no rows");
-  if (ekf.states.empty())
-    throw filter::EkfInputError("the EKF produced no state to initialise the smoother from");
+  CheckSmootherInput(dataset, ekf);
   const SmootherGraph graph = BuildGraph(dataset, ekf.states.front().state.t_ns, options);
   if (graph.node_imu.size() < 2)
     throw filter::EkfInputError("fewer than two IMU samples after the EKF's initialisation");

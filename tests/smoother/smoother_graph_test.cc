@@ -11,6 +11,8 @@
 
 #include "estimation/filter/ekf_runner.h"
 #include "estimation/sim/rendezvous_scenarios.h"
+#include "estimation/smoother/batch_smoother.h"
+#include "estimation/smoother/window_smoother.h"
 
 namespace dualspec::smoother {
 namespace {
@@ -185,6 +187,27 @@ TEST(SmootherGraph, RunRecordPassesThroughTheNodes) {
   EXPECT_EQ(run.counts.streams[0].rows + run.counts.streams[1].rows,
             static_cast<int>(result.rows.size()));
   EXPECT_EQ(run.counts.imu_before_init, static_cast<int>(g.node_imu.front()));
+}
+
+TEST(SmootherGraph, ZeroImuNoiseIsRefusedWithWhatToDo) {
+  // sensors.yaml may say 0 (an ideal sensor; imu-noise gives it for a constant log); the EKF takes
+  // it, the smoothers whiten by its inverse and must refuse it clearly instead of aborting.
+  ScenarioOptions so;
+  so.duration_s = 5.0;
+  SimulatedRendezvous sim = SimulateRendezvous(RendezvousScenario::kNominal, 3, so);
+  const filter::EkfRunResult ekf = filter::RunEkf(sim.dataset, filter::EkfRunOptions());
+  EXPECT_NO_THROW(CheckSmootherInput(sim.dataset, ekf));
+  sim.dataset.sensors.imu.gyroscope_random_walk = 0.0;
+  try {
+    CheckSmootherInput(sim.dataset, ekf);
+    ADD_FAILURE() << "zero gyroscope_random_walk accepted";
+  } catch (const filter::EkfInputError& e) {
+    EXPECT_NE(std::string(e.what()).find("imu0.gyroscope_random_walk is 0"), std::string::npos)
+        << e.what();
+    EXPECT_NE(std::string(e.what()).find("--mode ekf"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(RunBatchSmoother(sim.dataset, ekf, SmootherOptions()), filter::EkfInputError);
+  EXPECT_THROW(RunWindowSmoother(sim.dataset, ekf, SmootherOptions()), filter::EkfInputError);
 }
 
 TEST(CalibrationYaml, FloatsAreYamlFloatsAndRoundTripExactly) {

@@ -18,8 +18,13 @@ std::string CheckerboardSpec::Validate() const {
   if (cols < 2 || rows < 2)
     why << "a checkerboard needs at least 2x2 inner corners (got cols=" << cols << ", rows=" << rows
         << ")";
-  else if (!(std::isfinite(square_size) && square_size > 0.0))
-    why << "square_size must be a positive length in metres (got " << square_size << ")";
+  else if (cols > kMaxInnerCorners || rows > kMaxInnerCorners)
+    why << "at most " << kMaxInnerCorners << " inner corners per side (got cols=" << cols
+        << ", rows=" << rows << ")";
+  else if (!(std::isfinite(square_size) && square_size >= kMinSquareSize &&
+             square_size <= kMaxSquareSize))
+    why << "square_size must be a length in metres in [" << kMinSquareSize << ", " << kMaxSquareSize
+        << "] (got " << square_size << ")";
   return why.str();
 }
 

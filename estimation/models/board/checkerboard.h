@@ -28,6 +28,12 @@ struct CheckerboardSpec {
   bool IsSymmetricUnder180() const { return (cols + rows) % 2 == 0; }
   /// Empty when valid, else what is wrong (for error messages).
   std::string Validate() const;
+
+  /// Validate's bounds: beyond them a board is a typing or unit error (1000 corners a side,
+  /// squares of 0.1 mm to 10 m).
+  static constexpr int kMaxInnerCorners = 1000;
+  static constexpr double kMinSquareSize = 1e-4;
+  static constexpr double kMaxSquareSize = 10.0;
 };
 
 }  // namespace dualspec
