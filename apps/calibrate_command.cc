@@ -18,6 +18,7 @@
 #include "calib/dualspec/problem.h"
 #include "estimation/io/board.h"
 #include "estimation/io/error.h"
+#include "estimation/io/output_set.h"
 
 DEFINE_string(images, "", "calibration image set: SET/visible, SET/thermal, SET/board.yaml");
 DEFINE_string(model, "radtan5", "intrinsics model of both cameras: radtan5|radtan4|equidistant");
@@ -71,6 +72,8 @@ std::string ListStems(const std::vector<std::string>& stems) {
 int Run() {
   if (FLAGS_images.empty()) return UsageError("--images SET is required");
   if (FLAGS_out.empty()) return UsageError("--out OUT is required");
+  if (const std::string problem = OutFolderProblem(FLAGS_out); !problem.empty())
+    return UsageError(problem);
   calib::CalibrationOptions options;
   if (!calib::ParseIntrinsicsModel(FLAGS_model, &options.models[0]))
     return UsageError("--model must be radtan5, radtan4 or equidistant, not '" + FLAGS_model + "'");
@@ -155,7 +158,12 @@ int Run() {
   output.report_script = FLAGS_report_script;
   output.python = FLAGS_python;
   output.set_dir = set.root;
-  calib::WriteCalibrationOutputs(result, FLAGS_out, output);
+  {
+    io::OutputSet outputs(FLAGS_out, {"camchain.yaml", "residuals.csv", "corners.vnl",
+                                      "camchain_opencv.yml", "report.html"});  // all or nothing
+    calib::WriteCalibrationOutputs(result, outputs.dir(), output);
+    outputs.Commit();
+  }
 
   std::cout << calib::SummarizeCalibration(result);
   const std::filesystem::path out = FLAGS_out;

@@ -2,6 +2,7 @@
 // and registers itself with DUALSPEC_REGISTER_COMMAND; main.cc dispatches and prints help.
 #pragma once
 
+#include <filesystem>
 #include <functional>
 #include <iostream>
 #include <string>
@@ -20,9 +21,9 @@ struct Command {
 /// Exit codes shared by every command.
 enum ExitCode : int {
   kExitOk = 0,
-  kExitFailure = 1,     ///< the job ran but did not succeed (e.g. a check failed)
-  kExitBadInput = 2,    ///< unreadable or invalid input; nothing was written
-  kExitUsage = 64,      ///< wrong command line
+  kExitFailure = 1,   ///< the job ran but did not succeed (e.g. a check failed)
+  kExitBadInput = 2,  ///< unreadable or invalid input; nothing was written
+  kExitUsage = 64,    ///< wrong command line
 };
 
 std::vector<Command>& CommandRegistry();
@@ -35,11 +36,20 @@ inline int UsageError(const std::string& command, const std::string& problem) {
   return kExitUsage;
 }
 
+/// Checked before any work: "--out '<out>' exists and is not a folder" (a usage error), else "".
+inline std::string OutFolderProblem(const std::string& out) {
+  std::error_code ec;
+  if (std::filesystem::exists(out, ec) && !std::filesystem::is_directory(out, ec))
+    return "--out '" + out + "' exists and is not a folder";
+  return "";
+}
+
 struct CommandRegistrar {
   explicit CommandRegistrar(Command command) { CommandRegistry().push_back(std::move(command)); }
 };
 
-#define DUALSPEC_REGISTER_COMMAND(var, ...) \
-  static const ::dualspec::app::CommandRegistrar var##_registrar(::dualspec::app::Command{__VA_ARGS__})
+#define DUALSPEC_REGISTER_COMMAND(var, ...)                       \
+  static const ::dualspec::app::CommandRegistrar var##_registrar( \
+      ::dualspec::app::Command{__VA_ARGS__})
 
 }  // namespace dualspec::app

@@ -13,6 +13,7 @@
 #include "estimation/filter/ekf_runner.h"
 #include "estimation/io/asl_dataset.h"
 #include "estimation/io/atomic_file.h"
+#include "estimation/io/output_set.h"
 #include "estimation/io/report_script.h"
 #include "estimation/smoother/compare.h"
 
@@ -29,9 +30,8 @@ int Run() {
   if (FLAGS_dataset.empty()) return Usage("--dataset is required (an ASL dataset folder)");
   if (FLAGS_out.empty()) return Usage("--out is required (the folder to write the results to)");
   const fs::path out = FLAGS_out;
-  std::error_code ec;
-  if (fs::exists(out, ec) && !fs::is_directory(out, ec))
-    return Usage("--out '" + out.string() + "' exists and is not a folder");
+  if (const std::string problem = OutFolderProblem(out.string()); !problem.empty())
+    return Usage(problem);
   fs::path script;
   if (FLAGS_compare_report) {
     script = io::FindReportScript("compare_report.py");
@@ -65,11 +65,18 @@ int Run() {
       return kExitFailure;
     }
   }
+  // All or nothing (a mode whose run cannot be written leaves OUT as it was).
+  std::vector<std::string> owned = {"metrics.csv", "metrics.md", "report.html"};
   for (const smoother::ModeComparison& m : result.modes)
-    filter::WriteEkfOutputs(out / m.mode, m.run, m.metrics ? &*m.metrics : nullptr);
-  io::WriteFileAtomically(out / "metrics.csv", csv);
-  io::WriteFileAtomically(out / "metrics.md", md);
-  if (FLAGS_compare_report) io::WriteFileAtomically(out / "report.html", report);
+    for (const char* name : {"trajectory.tum", "sigma.csv", "updates.csv", "metrics.yaml"})
+      owned.push_back(m.mode + "/" + name);
+  io::OutputSet outputs(out, owned);
+  for (const smoother::ModeComparison& m : result.modes)
+    filter::WriteEkfOutputs(outputs.dir() / m.mode, m.run, m.metrics ? &*m.metrics : nullptr);
+  io::WriteFileAtomically(outputs.dir() / "metrics.csv", csv);
+  io::WriteFileAtomically(outputs.dir() / "metrics.md", md);
+  if (FLAGS_compare_report) io::WriteFileAtomically(outputs.dir() / "report.html", report);
+  outputs.Commit();
 
   std::printf("%s: ekf, window and batch on %s\n%s", out.string().c_str(), FLAGS_dataset.c_str(),
               md.c_str());

@@ -16,6 +16,7 @@
 #include "estimation/filter/ekf_runner.h"
 #include "estimation/io/asl_dataset.h"
 #include "estimation/io/atomic_file.h"
+#include "estimation/io/output_set.h"
 #include "estimation/metrics/trajectory_metrics.h"
 #include "estimation/smoother/smoother_run.h"
 
@@ -138,9 +139,8 @@ int Run() {
   if (FLAGS_dataset.empty()) return Usage("--dataset is required (an ASL dataset folder)");
   if (FLAGS_out.empty()) return Usage("--out is required (the folder to write the results to)");
   const fs::path out = FLAGS_out;
-  std::error_code ec;
-  if (fs::exists(out, ec) && !fs::is_directory(out, ec))
-    return Usage("--out '" + out.string() + "' exists and is not a folder");
+  if (const std::string problem = OutFolderProblem(out.string()); !problem.empty())
+    return Usage(problem);
 
   const io::AslDataset dataset = io::ReadAslDataset(FLAGS_dataset);  // InputError: exit 2
   filter::EkfRunResult run;
@@ -183,28 +183,14 @@ int Run() {
     }
     calibration_yaml = smoother::FormatCalibrationYaml(*smoothed);
   }
-  // WriteEkfOutputs checks the run before it writes anything; calibration.yaml is staged beside
-  // it first and renamed last, so that a failure leaves no new file behind.
-  const fs::path calibration_staged = out / ".calibration.yaml.staged";
-  if (estimates_calibration) {
-    fs::create_directories(out);
-    io::WriteFileAtomically(calibration_staged, calibration_yaml);
-  }
-  try {
-    filter::WriteEkfOutputs(out, run, metrics ? &*metrics : nullptr);
-  } catch (...) {
-    fs::remove(calibration_staged, ec);
-    throw;
-  }
-  if (estimates_calibration) {
-    fs::rename(calibration_staged, out / "calibration.yaml", ec);
-    if (ec) {
-      fs::remove(calibration_staged, ec);
-      std::cerr << "dualspec estimate: error: cannot write " << (out / "calibration.yaml").string()
-                << ": " << ec.message() << "\n";
-      return kExitFailure;
-    }
-  }
+  // All or nothing: the files land in OUT together, and an earlier run's metrics.yaml or
+  // calibration.yaml does not stay beside this run's trajectory.
+  io::OutputSet outputs(
+      out, {"trajectory.tum", "sigma.csv", "updates.csv", "metrics.yaml", "calibration.yaml"});
+  filter::WriteEkfOutputs(outputs.dir(), run, metrics ? &*metrics : nullptr);
+  if (estimates_calibration)
+    io::WriteFileAtomically(outputs.dir() / "calibration.yaml", calibration_yaml);
+  outputs.Commit();
 
   std::printf("%s: %s (--variant %s, --init %s) on %s\n", out.string().c_str(),
               run.filter_name.c_str(), FLAGS_variant.c_str(), FLAGS_init.c_str(),

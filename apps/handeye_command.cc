@@ -17,6 +17,7 @@
 #include "estimation/io/board.h"
 #include "estimation/io/camchain.h"
 #include "estimation/io/handeye.h"
+#include "estimation/io/output_set.h"
 #include "estimation/io/robot_poses.h"
 
 DEFINE_string(set, "",
@@ -51,6 +52,8 @@ int Run() {
   if (FLAGS_set.empty()) return UsageError("--set SET is required");
   if (FLAGS_camchain.empty()) return UsageError("--camchain FILE is required");
   if (FLAGS_out.empty()) return UsageError("--out OUT is required");
+  if (const std::string problem = OutFolderProblem(FLAGS_out); !problem.empty())
+    return UsageError(problem);
   calib::HandEyeOptions options;
   calib::HandEyeInput input;
   if (!calib::ParseHandEyeSetup(FLAGS_setup, &input.setup))
@@ -139,8 +142,10 @@ int Run() {
                     p.robot_correction_mm, p.reason});
   }
   const std::filesystem::path dir = FLAGS_out;
-  io::WriteHandEyePoseReport(dir / "handeye_poses.csv", rows);
-  io::WriteHandEye(dir / "handeye.yaml", out);
+  io::OutputSet outputs(dir, {"handeye.yaml", "handeye_poses.csv"});  // all or nothing
+  io::WriteHandEye(outputs.dir() / "handeye.yaml", out);
+  io::WriteHandEyePoseReport(outputs.dir() / "handeye_poses.csv", rows);
+  outputs.Commit();
 
   std::cout << calib::SummarizeHandEye(result);
   std::cout << "wrote " << (dir / "handeye.yaml").string() << ", handeye_poses.csv ("

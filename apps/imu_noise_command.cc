@@ -162,8 +162,8 @@ int Run() {
   std::error_code ec;
   if (fs::is_directory(imu_file, ec)) imu_file = imu_file / "imu0" / "data.csv";
   const fs::path out = FLAGS_out;
-  if (fs::exists(out, ec) && !fs::is_directory(out, ec))
-    return Usage("--out '" + out.string() + "' exists and is not a folder");
+  if (const std::string problem = OutFolderProblem(out.string()); !problem.empty())
+    return Usage(problem);
   if (!FLAGS_plot_script.empty() && !fs::is_regular_file(FLAGS_plot_script, ec))
     return Usage("--plot_script '" + FLAGS_plot_script + "' is not a file");
 

@@ -18,6 +18,7 @@
 #include "calib/render/board_renderer.h"
 #include "estimation/io/board.h"
 #include "estimation/io/camchain.h"
+#include "estimation/io/output_set.h"
 
 // Flags of this command carry a sim_ prefix: gflags names are global to the tool.
 DEFINE_string(sim_camchain, "",
@@ -73,6 +74,8 @@ std::string Spread(std::vector<double> values, double scale, const char* unit) {
 
 int Run() {
   if (FLAGS_out.empty()) return Usage("--out is required (the set's folder)");
+  if (const std::string problem = OutFolderProblem(FLAGS_out); !problem.empty())
+    return Usage(problem);
   calib::CalibrationSetSimulation sim;
   if (!FLAGS_sim_camchain.empty()) {
     sim.rig = io::ReadCamchain(FLAGS_sim_camchain).rig;
@@ -123,10 +126,13 @@ int Run() {
   const fs::path out = FLAGS_out;
   std::vector<calib::SimulatedView> views;
   try {
-    views = calib::WriteSimulatedCalibrationSet(sim, out, [](int done, int total) {
+    // All or nothing; a re-run replaces the whole set (no images of a larger earlier one stay).
+    io::OutputSet outputs(out, {"visible", "thermal", "truth", "board.yaml"});
+    views = calib::WriteSimulatedCalibrationSet(sim, outputs.dir(), [](int done, int total) {
       if (done % 10 == 0 || done == total)
         std::cerr << "rendered " << done << "/" << total << " views\n";
     });
+    outputs.Commit();
   } catch (const std::invalid_argument& e) {
     return Usage(e.what());
   }

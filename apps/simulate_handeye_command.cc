@@ -12,6 +12,7 @@
 #include "apps/common_flags.h"
 #include "calib/handeye/simulation.h"
 #include "estimation/io/board.h"
+#include "estimation/io/output_set.h"
 
 DEFINE_int32(sim_he_poses, 20, "number of robot poses (images per camera)");
 DEFINE_string(sim_he_thermal, "160x120", "thermal camera: 160x120, 80x60 or none");
@@ -31,6 +32,8 @@ int Usage(const std::string& problem) { return UsageError("simulate-handeye", pr
 
 int Run() {
   if (FLAGS_out.empty()) return Usage("--out is required (the set's folder)");
+  if (const std::string problem = OutFolderProblem(FLAGS_out); !problem.empty())
+    return Usage(problem);
   calib::HandEyeSetup setup;
   if (!calib::ParseHandEyeSetup(FLAGS_setup, &setup))
     return Usage("--setup must be eye_in_hand or eye_to_hand");
@@ -56,10 +59,13 @@ int Run() {
   if (!problem.empty()) return Usage(problem);
   const std::filesystem::path out = FLAGS_out;
   try {
-    calib::WriteSimulatedHandEyeSet(sim, out, [](int done, int total) {
+    // All or nothing; a re-run replaces the whole set (no images of a larger earlier one stay).
+    io::OutputSet outputs(out, {"visible", "thermal", "truth", "board.yaml", "robot_poses.csv"});
+    calib::WriteSimulatedHandEyeSet(sim, outputs.dir(), [](int done, int total) {
       if (done % 10 == 0 || done == total)
         std::cerr << "rendered " << done << "/" << total << " poses\n";
     });
+    outputs.Commit();
   } catch (const std::invalid_argument& e) {
     return Usage(e.what());
   }

@@ -88,6 +88,21 @@ void CheckSmootherInput(const io::AslDataset& dataset, const filter::EkfRunResul
           "Write the sensor's figure (or a small positive value), or use --mode ekf");
     }
   }
+  const int64_t t_start_ns = ekf.states.front().state.t_ns;
+  const int64_t max_gap_ns = static_cast<int64_t>(kMaxBridgedImuGapS * 1e9);
+  for (size_t n = 1; n < dataset.imu.size(); ++n) {
+    const int64_t gap = dataset.imu[n].t_ns - dataset.imu[n - 1].t_ns;
+    if (dataset.imu[n].t_ns > t_start_ns && gap > max_gap_ns) {
+      char text[256];
+      std::snprintf(text, sizeof(text),
+                    "imu0/data.csv: no IMU samples for %.3f s before t = %.9f s (row %zu); the "
+                    "window and batch smoothers bridge at most %.1f s. Split the dataset at the "
+                    "gap, or use --mode ekf",
+                    1e-9 * static_cast<double>(gap),
+                    1e-9 * static_cast<double>(dataset.imu[n].t_ns), n + 2, kMaxBridgedImuGapS);
+      throw filter::EkfInputError(text);
+    }
+  }
 }
 
 SmootherGraph BuildGraph(const io::AslDataset& dataset, int64_t t_start_ns,

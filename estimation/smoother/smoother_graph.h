@@ -95,9 +95,14 @@ struct SmootherGraph {
 /// Places the nodes from the first IMU sample at or after t_start_ns to the last IMU sample.
 /// Rows before t_start_ns are kBeforeInit, rows outside the IMU span kNoImu, rows of a camera
 /// without a sensors.yaml section or non-finite kRejectedInvalid; the others start as kAccepted.
+/// The longest stretch without IMU samples the smoothers bridge with one preintegrated step.
+inline constexpr double kMaxBridgedImuGapS = 1.0;
+
 /// What both smoothers need of their input, else filter::EkfInputError saying what to change: IMU
-/// rows, an EKF state to start from, and every IMU noise figure > 0 (the IMU and bias-walk
-/// residuals are whitened by their inverse; a zero is an ideal sensor only the EKF can take).
+/// rows, an EKF state to start from, every IMU noise figure > 0 (the IMU and bias-walk residuals
+/// are whitened by their inverse; a zero is an ideal sensor only the EKF can take), and no IMU gap
+/// longer than kMaxBridgedImuGapS after the start (a power-down of the IMU: nothing links the
+/// states on its two sides).
 void CheckSmootherInput(const io::AslDataset& dataset, const filter::EkfRunResult& ekf);
 
 SmootherGraph BuildGraph(const io::AslDataset& dataset, int64_t t_start_ns,

@@ -210,6 +210,28 @@ TEST(SmootherGraph, ZeroImuNoiseIsRefusedWithWhatToDo) {
   EXPECT_THROW(RunWindowSmoother(sim.dataset, ekf, SmootherOptions()), filter::EkfInputError);
 }
 
+TEST(SmootherGraph, ImuGapLongerThanItBridgesIsRefused) {
+  // The IMU powered down for 2 s mid-run: nothing links the states on its two sides, so the
+  // smoothers say where and what to do instead of returning NaN.
+  ScenarioOptions so;
+  so.duration_s = 8.0;
+  SimulatedRendezvous sim = SimulateRendezvous(RendezvousScenario::kNominal, 3, so);
+  std::vector<ImuSample>& imu = sim.dataset.imu;
+  const int64_t cut_from = imu.front().t_ns + 4'000'000'000, cut_to = cut_from + 2'000'000'000;
+  imu.erase(
+      std::remove_if(imu.begin(), imu.end(),
+                     [&](const ImuSample& s) { return s.t_ns > cut_from && s.t_ns < cut_to; }),
+      imu.end());
+  const filter::EkfRunResult ekf = filter::RunEkf(sim.dataset, filter::EkfRunOptions());
+  try {
+    CheckSmootherInput(sim.dataset, ekf);
+    ADD_FAILURE() << "a 2 s IMU gap accepted";
+  } catch (const filter::EkfInputError& e) {
+    EXPECT_NE(std::string(e.what()).find("no IMU samples for 2.0"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("Split the dataset"), std::string::npos) << e.what();
+  }
+}
+
 TEST(CalibrationYaml, FloatsAreYamlFloatsAndRoundTripExactly) {
   // PyYAML (Kalibr) reads "1e-05" as a string and "0" as an integer: every number is written as
   // a float with a '.' and a signed exponent, shortest exact text; an unknown sigma is .nan.

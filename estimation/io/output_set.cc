@@ -1,0 +1,82 @@
+#include "estimation/io/output_set.h"
+
+#include <unistd.h>
+
+#include <set>
+#include <system_error>
+
+#include "estimation/io/error.h"
+
+namespace dualspec::io {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr char kWhatToDo[] = "check that OUT is writable and the disk has space";
+
+}  // namespace
+
+OutputSet::OutputSet(fs::path out_dir, std::vector<std::string> owned)
+    : out_(std::move(out_dir)), owned_(std::move(owned)) {
+  std::error_code ec;
+  if (!fs::exists(out_, ec)) {
+    fs::create_directories(out_, ec);
+    if (ec) throw OutputError(out_, 0, "cannot create the folder: " + ec.message(), kWhatToDo);
+    created_out_ = true;
+  } else if (!fs::is_directory(out_, ec)) {
+    throw OutputError(out_, 0, "exists and is not a folder", "choose another OUT");
+  }
+  staging_ = out_ / (".dualspec-staging-" + std::to_string(::getpid()));
+  fs::remove_all(staging_, ec);  // left by a killed run of the same pid
+  fs::create_directory(staging_, ec);
+  if (ec) {
+    if (created_out_) fs::remove(out_, ec);
+    throw OutputError(staging_, 0, "cannot create the staging folder", kWhatToDo);
+  }
+}
+
+OutputSet::~OutputSet() {
+  std::error_code ec;
+  fs::remove_all(staging_, ec);
+  if (!committed_ && created_out_ && fs::is_empty(out_, ec)) fs::remove(out_, ec);
+}
+
+void OutputSet::Commit() {
+  std::error_code ec;
+  std::vector<fs::path> written;  // relative to the staging folder
+  for (auto it = fs::recursive_directory_iterator(staging_, ec);
+       !ec && it != fs::recursive_directory_iterator(); it.increment(ec)) {
+    if (it->is_regular_file(ec)) written.push_back(fs::relative(it->path(), staging_, ec));
+  }
+  if (ec)
+    throw OutputError(staging_, 0, "cannot list the staged files: " + ec.message(), kWhatToDo);
+  for (const fs::path& name : written) {
+    const fs::path target = out_ / name;
+    fs::create_directories(target.parent_path(), ec);
+    if (!ec) fs::rename(staging_ / name, target, ec);
+    if (ec)
+      throw OutputError(target, 0, "cannot move the result in place: " + ec.message(), kWhatToDo);
+  }
+  // What an earlier run left under the owned names (files, or every file in an owned folder)
+  // and this one did not write.
+  std::set<fs::path> fresh(written.begin(), written.end());
+  for (const std::string& name : owned_) {
+    const fs::path path = out_ / name;
+    if (fs::is_directory(path, ec)) {
+      std::vector<fs::path> stale;
+      for (auto it = fs::recursive_directory_iterator(path, ec);
+           !ec && it != fs::recursive_directory_iterator(); it.increment(ec)) {
+        if (it->is_regular_file(ec) && !fresh.count(fs::relative(it->path(), out_, ec)))
+          stale.push_back(it->path());
+      }
+      for (const fs::path& file : stale) fs::remove(file, ec);
+      if (fs::is_empty(path, ec)) fs::remove(path, ec);
+    } else if (fs::exists(path, ec) && !fresh.count(fs::path(name).lexically_normal())) {
+      fs::remove(path, ec);
+    }
+  }
+  committed_ = true;
+  fs::remove_all(staging_, ec);
+}
+
+}  // namespace dualspec::io
