@@ -6,6 +6,7 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <fstream>
 #include <iterator>
 #include <limits>
@@ -72,6 +73,71 @@ GrayImage ToGray(const cv::Mat& image) {
   return result;
 }
 
+namespace {
+
+// Larger images are refused before decoding (a 1 MB PNG can declare 30000 x 30000 pixels and
+// take 7 GB to decode): beyond any calibration camera.
+constexpr int64_t kMaxImageSide = 30000;
+constexpr int64_t kMaxImagePixels = 200'000'000;
+
+uint32_t BigEndian(const std::vector<uchar>& b, size_t at, int bytes) {
+  uint32_t v = 0;
+  for (int k = 0; k < bytes; ++k) v = (v << 8) | b[at + k];
+  return v;
+}
+
+/// Width and height from the header of a PNG, JPEG or binary PNM file; false when the format is
+/// another (TIFF: OpenCV's own limit applies) or the header is cut short.
+bool HeaderImageSize(const std::vector<uchar>& b, int64_t* width, int64_t* height) {
+  static const uchar kPng[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+  if (b.size() >= 24 && std::equal(kPng, kPng + 8, b.begin())) {  // IHDR comes first
+    *width = BigEndian(b, 16, 4);
+    *height = BigEndian(b, 20, 4);
+    return true;
+  }
+  if (b.size() >= 4 && b[0] == 0xFF && b[1] == 0xD8) {  // JPEG: walk the markers to a SOFn
+    for (size_t at = 2; at + 9 < b.size();) {
+      if (b[at] != 0xFF) return false;
+      const uchar marker = b[at + 1];
+      const uint32_t length = BigEndian(b, at + 2, 2);
+      const bool sof =
+          marker >= 0xC0 && marker <= 0xCF && marker != 0xC4 && marker != 0xC8 && marker != 0xCC;
+      if (sof) {
+        *height = BigEndian(b, at + 5, 2);
+        *width = BigEndian(b, at + 7, 2);
+        return true;
+      }
+      at += 2 + length;
+    }
+    return false;
+  }
+  if (b.size() >= 2 && b[0] == 'P' && b[1] >= '1' && b[1] <= '6') {  // PNM: "P5 <w> <h> ..."
+    std::string header(b.begin(),
+                       b.begin() + static_cast<std::ptrdiff_t>(std::min<size_t>(b.size(), 256)));
+    std::istringstream in(header.substr(2));
+    std::string token;
+    std::vector<int64_t> numbers;
+    while (numbers.size() < 2 && in >> token) {
+      if (token[0] == '#') {
+        std::getline(in, token);
+        continue;
+      }
+      try {
+        numbers.push_back(std::stoll(token));
+      } catch (const std::exception&) {
+        return false;
+      }
+    }
+    if (numbers.size() < 2) return false;
+    *width = numbers[0];
+    *height = numbers[1];
+    return true;
+  }
+  return false;
+}
+
+}  // namespace
+
 GrayImage LoadGrayImage(const std::filesystem::path& file) {
   GrayImage result;
   std::error_code error;
@@ -92,6 +158,14 @@ GrayImage LoadGrayImage(const std::filesystem::path& file) {
   std::vector<uchar> bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   if (!in.good() && !in.eof()) {
     result.error = "unreadable image (read error)";
+    return result;
+  }
+  int64_t width = 0, height = 0;
+  if (HeaderImageSize(bytes, &width, &height) &&
+      (width > kMaxImageSide || height > kMaxImageSide || width * height > kMaxImagePixels)) {
+    result.error = "unreadable image (" + std::to_string(width) + " x " + std::to_string(height) +
+                   " pixels: larger than any calibration camera's, at most " +
+                   std::to_string(kMaxImageSide) + " a side)";
     return result;
   }
   cv::Mat decoded;

@@ -577,5 +577,52 @@ TEST(CheckerboardDetector, WrongBoardSizeIsNamed) {
   EXPECT_NE(wrong.reason.find("wrong board size? found a 9x6"), std::string::npos) << wrong.reason;
 }
 
+TEST(LoadGrayImage, RefusesImagesLargerThanAnyCameraBeforeDecoding) {
+  // A decompression bomb: a small file whose header declares 40000 x 40000 pixels (1.6 Gpx, GBs to
+  // decode). Refused from the header, with the size, for PNG, JPEG and PGM; the same small images
+  // with honest headers load.
+  const std::filesystem::path dir = testing::ScratchDir("bomb");
+  const cv::Mat small(48, 64, CV_8UC1, cv::Scalar(128));
+  const auto write = [&](const std::string& name, const std::vector<uchar>& bytes) {
+    std::ofstream out(dir / name, std::ios::binary);
+    out.write(reinterpret_cast<const char*>(bytes.data()),
+              static_cast<std::streamsize>(bytes.size()));
+    return dir / name;
+  };
+  const auto put16 = [](std::vector<uchar>* b, size_t at, uint32_t v) {
+    (*b)[at] = static_cast<uchar>(v >> 8);
+    (*b)[at + 1] = static_cast<uchar>(v);
+  };
+  std::vector<uchar> png, jpeg;
+  ASSERT_TRUE(cv::imencode(".png", small, png));
+  ASSERT_TRUE(cv::imencode(".jpg", small, jpeg));
+  EXPECT_EQ(LoadGrayImage(write("ok.png", png)).gray.cols, 64);
+  EXPECT_EQ(LoadGrayImage(write("ok.jpg", jpeg)).gray.rows, 48);
+  for (size_t at : {16u, 20u}) {  // IHDR width and height, big-endian 32 bit
+    png[at] = 0;
+    png[at + 1] = 0;
+    put16(&png, at + 2, 40000);
+  }
+  // JPEG: height and width of the first SOF marker (FF C0..CF, not C4/C8/CC).
+  size_t sof = 2;
+  while (sof + 9 < jpeg.size() &&
+         !(jpeg[sof + 1] >= 0xC0 && jpeg[sof + 1] <= 0xCF && jpeg[sof + 1] != 0xC4 &&
+           jpeg[sof + 1] != 0xC8 && jpeg[sof + 1] != 0xCC))
+    sof += 2 + ((jpeg[sof + 2] << 8) | jpeg[sof + 3]);
+  ASSERT_LT(sof + 9, jpeg.size());
+  put16(&jpeg, sof + 5, 40000);
+  put16(&jpeg, sof + 7, 40000);
+  const std::string pgm = "P5\n# a comment\n40000 40000\n255\n" + std::string(100, '\x80');
+  for (const std::filesystem::path& file :
+       {write("bomb.png", png), write("bomb.jpg", jpeg),
+        write("bomb.pgm", std::vector<uchar>(pgm.begin(), pgm.end()))}) {
+    const GrayImage loaded = LoadGrayImage(file);
+    EXPECT_TRUE(loaded.gray.empty()) << file;
+    EXPECT_NE(loaded.error.find("40000 x 40000 pixels: larger than any calibration camera's"),
+              std::string::npos)
+        << file << ": " << loaded.error;
+  }
+}
+
 }  // namespace
 }  // namespace dualspec::calib
