@@ -165,7 +165,8 @@ GrayImage LoadGrayImage(const std::filesystem::path& file) {
       (width > kMaxImageSide || height > kMaxImageSide || width * height > kMaxImagePixels)) {
     result.error = "unreadable image (" + std::to_string(width) + " x " + std::to_string(height) +
                    " pixels: larger than any calibration camera's, at most " +
-                   std::to_string(kMaxImageSide) + " a side)";
+                   std::to_string(kMaxImageSide) + " a side and " +
+                   std::to_string(kMaxImagePixels / 1'000'000) + " Mpx)";
     return result;
   }
   cv::Mat decoded;

@@ -203,8 +203,8 @@ class HandEyeProblem {
     }
     std::map<std::string, int> stem_index;
     std::set<std::pair<std::string, int>> seen;
-    int unmatched = 0;
-    std::string example_unmatched;
+    int unmatched = 0, wrong_size = 0;
+    std::string example_unmatched, example_wrong_size;
     for (size_t v = 0; v < input_.views.size(); ++v) {
       const HandEyeView& in = input_.views[v];
       HandEyeViewReport report;
@@ -234,6 +234,16 @@ class HandEyeProblem {
         reject(in.reason);
       } else if (!cameras_[in.camera]) {
         reject("the camchain has no cam" + std::to_string(in.camera));
+      } else if (in.image_width > 0 && (in.image_width != input_.rig.cameras[in.camera].width ||
+                                        in.image_height != input_.rig.cameras[in.camera].height)) {
+        const std::string why = "the image is " + std::to_string(in.image_width) + "x" +
+                                std::to_string(in.image_height) + ", the camchain's cam" +
+                                std::to_string(in.camera) + " " +
+                                std::to_string(input_.rig.cameras[in.camera].width) + "x" +
+                                std::to_string(input_.rig.cameras[in.camera].height) +
+                                ": a different camera, or the wrong camchain";
+        if (wrong_size++ == 0) example_wrong_size = in.image_path + ": " + why;
+        reject(why);
       } else if (in.camera == 1 && !options_.use_thermal) {
         reject("thermal views not used (--handeye_thermal=false)");
       } else if (pose == pose_of_stem.end()) {
@@ -272,6 +282,12 @@ class HandEyeProblem {
         }
       }
       result_.views.push_back(report);
+    }
+    if (wrong_size > 0) {
+      result_.warnings.push_back(std::to_string(wrong_size) +
+                                 " image(s) skipped, not of the size the camchain gives their "
+                                 "camera; the first: " +
+                                 example_wrong_size);
     }
     if (unmatched > 0 && stems_.empty()) {
       std::string example_pose =
@@ -870,6 +886,8 @@ std::vector<HandEyeView> ViewsFromDetections(const std::vector<BoardObservation>
     view.stem = obs.stem;
     view.camera = obs.camera;
     view.image_path = obs.image_path;
+    view.image_width = obs.image_width;
+    view.image_height = obs.image_height;
     if (!obs.found) {
       view.reason = obs.reason.empty() ? "board not found" : obs.reason;
     } else if (obs.corners.size() != corners_K.size()) {

@@ -36,6 +36,10 @@ struct HandEyeView {
   std::string stem;
   int camera = 0;  ///< 0 visible, 1 thermal
   std::string image_path;
+  /// Size of the image (0: not known); a view whose size differs from the camchain's resolution
+  /// for its camera is skipped with the reason.
+  int image_width = 0;
+  int image_height = 0;
   std::vector<Eigen::Vector3d> points_K;
   std::vector<Eigen::Vector2d> pixels;
   std::vector<double> sigma_px;  ///< per point; empty: HandEyeOptions::default_corner_sigma_px

@@ -148,6 +148,27 @@ TEST(HandEyeProblem, RobotNoiseIsNotForcedIntoTheCamera) {
   EXPECT_GT(PoseDistance(f.camera0.T, sim.X).second, PoseDistance(r.camera0.T, sim.X).second);
 }
 
+TEST(HandEyeProblem, ImageOfAnotherSizeThanTheCamchainsIsSkipped) {
+  // An image of another camera in the folder (or the camchain of another rig) would otherwise be
+  // solved through the wrong intrinsics: skipped with the reason, and a warning naming it.
+  const HandEyeSimulation sim = DefaultHandEyeSimulation(HandEyeSetup::kEyeInHand, 12, 21, 0);
+  std::mt19937_64 rng(22);
+  HandEyeInput input = SyntheticHandEyeInput(sim, SampleHandEyePoses(sim), 0.15, &rng);
+  for (HandEyeView& view : input.views) {
+    view.image_width = input.rig.cameras[0].width;
+    view.image_height = input.rig.cameras[0].height;
+  }
+  input.views[3].image_width = 1280;
+  input.views[3].image_path = "visible/odd.png";
+  const HandEyeResult r = SolveHandEye(input, HandEyeOptions());
+  EXPECT_FALSE(r.views[3].used);
+  EXPECT_NE(r.views[3].reason.find("the image is 1280x"), std::string::npos) << r.views[3].reason;
+  ASSERT_FALSE(r.warnings.empty());
+  EXPECT_NE(r.warnings.front().find("1 image(s) skipped"), std::string::npos) << r.warnings.front();
+  EXPECT_NE(r.warnings.front().find("visible/odd.png"), std::string::npos) << r.warnings.front();
+  EXPECT_EQ(r.num_poses_used, 11);
+}
+
 /// A covariance with the given 1-sigmas and correlation `rho` between neighbouring entries of
 /// the pairs (0, 1) and (2, 3) (fx-fy and cx-cy are correlated in a real calibration).
 Eigen::MatrixXd CalibrationCovariance(const std::vector<double>& sigma, double rho) {
