@@ -42,6 +42,43 @@ void PrintCommandHelp(const Command& command) {
   }
 }
 
+/// What is wrong with the flags, or "" (gflags itself would print an error and exit 1 without
+/// pointing to the help). Flags of other commands pass, as gflags accepts them; gflags' own
+/// file and environment flags are left to it.
+std::string FlagProblem(const std::vector<char*>& args) {
+  for (size_t i = 1; i < args.size(); ++i) {
+    std::string arg = args[i];
+    if (arg == "--") break;
+    if (arg.size() < 2 || arg[0] != '-') continue;  // not a flag: reported after parsing
+    arg.erase(0, arg[1] == '-' ? 2 : 1);
+    const size_t eq = arg.find('=');
+    const std::string name = arg.substr(0, eq);
+    if (name == "flagfile" || name == "fromenv" || name == "tryfromenv" || name == "undefok")
+      continue;
+    gflags::CommandLineFlagInfo info;
+    if (!gflags::GetCommandLineFlagInfo(name.c_str(), &info)) {
+      if (eq == std::string::npos && name.rfind("no", 0) == 0 &&
+          gflags::GetCommandLineFlagInfo(name.substr(2).c_str(), &info) && info.type == "bool")
+        continue;
+      return "unknown flag '--" + name + "'";
+    }
+    std::string value;
+    if (eq != std::string::npos) {
+      value = arg.substr(eq + 1);
+    } else if (info.type == "bool") {
+      continue;
+    } else if (i + 1 < args.size()) {
+      value = args[++i];
+    } else {
+      return "--" + name + " needs a value (" + info.type + ")";
+    }
+    // Sets it as parsing would (parsing sets it again to the same value); "" when refused.
+    if (gflags::SetCommandLineOption(name.c_str(), value.c_str()).empty())
+      return "--" + name + ": '" + value + "' is not a valid " + info.type;
+  }
+  return "";
+}
+
 const Command* FindCommand(const std::string& name) {
   for (const Command& c : CommandRegistry())
     if (c.name == name) return &c;
@@ -87,6 +124,8 @@ int main(int argc, char** argv) {
   // Drop the command name so gflags sees only flags; anything left over is an error.
   std::vector<char*> args{argv[0]};
   for (int i = 2; i < argc; ++i) args.push_back(argv[i]);
+  if (const std::string problem = FlagProblem(args); !problem.empty())
+    return UsageError(command->name, problem);
   int flag_argc = static_cast<int>(args.size());
   char** flag_argv = args.data();
   gflags::SetUsageMessage(command->usage);

@@ -108,9 +108,13 @@ TEST(SimulateCommandTest, BadFlagsExitNonZeroAndWriteNothing) {
       {"simulate --scenario=nominal --gravity=0,0,x " + out, 64, "--gravity"},
       {"simulate --scenario=nominal", 64, "--out is required"},
       {"simulate --scenario=nominal " + out + " stray", 64, "unexpected argument"},
-      {"simulate --scenario=nominal --seed=-3 " + out, -1, "seed"},
-      {"simulate --scenario=nominal --duration=abc " + out, -1, "duration"},
-      {"simulate --no_such_flag=1 " + out, -1, "no_such_flag"},
+      {"simulate --scenario=nominal --seed=-3 " + out, 64, "--seed: '-3' is not a valid uint64"},
+      {"simulate --scenario=nominal --duration=abc " + out, 64,
+       "--duration: 'abc' is not a valid double"},
+      {"simulate --no_such_flag=1 " + out, 64,
+       "unknown flag '--no_such_flag'. See `dualspec simulate --help`"},
+      {"simulate --scenario nominal --seed", 64, "--seed needs a value (uint64)"},
+      {"simulate --scenario=nominal --gravity=0,0,-1e300 " + out, 64, "--gravity must be a gravity"},
   };
   int k = 0;
   for (const auto& c : cases) {
