@@ -44,6 +44,19 @@ inline std::string OutFolderProblem(const std::string& out) {
   return "";
 }
 
+/// For the simulators, which replace their whole output folders: an existing non-empty OUT must be
+/// an earlier simulated set (it has truth/), so that no one's own images are replaced. "" if fine.
+inline std::string SimulatedSetOutProblem(const std::string& out) {
+  std::error_code ec;
+  namespace fs = std::filesystem;
+  if (fs::is_directory(out, ec) && !fs::is_empty(out, ec) &&
+      !fs::is_directory(fs::path(out) / "truth", ec))
+    return "--out '" + out +
+           "' holds files but no truth/ folder: it is not a set written by a "
+           "simulator, whose files this run would replace. Choose a new or empty folder";
+  return "";
+}
+
 struct CommandRegistrar {
   explicit CommandRegistrar(Command command) { CommandRegistry().push_back(std::move(command)); }
 };

@@ -76,6 +76,8 @@ int Run() {
   if (FLAGS_out.empty()) return Usage("--out is required (the set's folder)");
   if (const std::string problem = OutFolderProblem(FLAGS_out); !problem.empty())
     return Usage(problem);
+  if (const std::string problem = SimulatedSetOutProblem(FLAGS_out); !problem.empty())
+    return Usage(problem);
   calib::CalibrationSetSimulation sim;
   if (!FLAGS_sim_camchain.empty()) {
     sim.rig = io::ReadCamchain(FLAGS_sim_camchain).rig;

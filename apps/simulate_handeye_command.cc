@@ -34,6 +34,8 @@ int Run() {
   if (FLAGS_out.empty()) return Usage("--out is required (the set's folder)");
   if (const std::string problem = OutFolderProblem(FLAGS_out); !problem.empty())
     return Usage(problem);
+  if (const std::string problem = SimulatedSetOutProblem(FLAGS_out); !problem.empty())
+    return Usage(problem);
   calib::HandEyeSetup setup;
   if (!calib::ParseHandEyeSetup(FLAGS_setup, &setup))
     return Usage("--setup must be eye_in_hand or eye_to_hand");

@@ -67,6 +67,28 @@ TEST(SimulateCalibCommandTest, WritesASetWithTruth) {
   EXPECT_EQ(ReadText(out / "thermal" / "view_0002.png"),
             ReadText(again / "thermal" / "view_0002.png"));
   EXPECT_EQ(ReadText(out / "truth" / "corners.csv"), ReadText(again / "truth" / "corners.csv"));
+
+  // A re-run with fewer pairs replaces the set: no image of the larger one stays beside it.
+  ASSERT_EQ(RunTool("simulate-calib --sim_pairs=3 --sim_thermal=80x60 --seed=4 --out='" +
+                        out.string() + "'",
+                    dir / "smaller.log")
+                .exit_code,
+            0);
+  EXPECT_TRUE(fs::exists(out / "visible" / "view_0002.png"));
+  EXPECT_FALSE(fs::exists(out / "visible" / "view_0004.png"));
+  EXPECT_FALSE(fs::exists(out / "thermal" / "view_0003.png"));
+}
+
+TEST(SimulateCalibCommandTest, RefusesAFolderThatIsNotASimulatedSet) {
+  // The user's own images must not be replaced: a non-empty OUT without truth/ is refused.
+  const fs::path dir = testing::ScratchDir("own");
+  { std::ofstream(dir / "visible_IMG_0001.png") << "someone's image"; }
+  const ToolRun run = RunTool("simulate-calib --sim_pairs=2 --out='" + dir.string() + "'",
+                              dir.parent_path() / "own.log");
+  EXPECT_EQ(run.exit_code, 64) << run.output;
+  EXPECT_NE(run.output.find("not a set written by a simulator"), std::string::npos) << run.output;
+  EXPECT_EQ(ReadText(dir / "visible_IMG_0001.png"), "someone's image");
+  EXPECT_FALSE(fs::exists(dir / "visible"));
 }
 
 TEST(SimulateCalibCommandTest, BadFlagsWriteNothing) {
