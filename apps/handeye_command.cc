@@ -80,8 +80,9 @@ int Run() {
   // Every input is read and checked before anything is detected or written.
   const io::Camchain camchain = io::ReadCamchain(FLAGS_camchain);
   input.rig = camchain.rig;
-  input.calibration_uncertainty =
-      calib::CalibrationUncertaintyFromCamchain(camchain, FLAGS_camchain);
+  if (options.consider_calibration_uncertainty)  // else its keys are not even read
+    input.calibration_uncertainty =
+        calib::CalibrationUncertaintyFromCamchain(camchain, FLAGS_camchain);
   std::optional<CheckerboardSpec> board;
   if (!FLAGS_board.empty()) board = io::ReadBoard(FLAGS_board);
   const calib::ImageSet set = calib::ListImageSet(FLAGS_set, board);

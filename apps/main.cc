@@ -7,6 +7,7 @@
 #include <cstring>
 #include <exception>
 #include <iostream>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -46,6 +47,16 @@ void PrintCommandHelp(const Command& command) {
 /// pointing to the help). Flags of other commands pass, as gflags accepts them; gflags' own
 /// file and environment flags are left to it.
 std::string FlagProblem(const std::vector<char*>& args) {
+  // Names gflags is told to let pass (--undefok=a,b).
+  std::vector<std::string> undefok;
+  for (size_t i = 1; i < args.size(); ++i) {
+    std::string arg = args[i];
+    for (const char* prefix : {"--undefok=", "-undefok="}) {
+      if (arg.rfind(prefix, 0) != 0) continue;
+      std::stringstream list(arg.substr(std::strlen(prefix)));
+      for (std::string name; std::getline(list, name, ',');) undefok.push_back(name);
+    }
+  }
   for (size_t i = 1; i < args.size(); ++i) {
     std::string arg = args[i];
     if (arg == "--") break;
@@ -57,9 +68,10 @@ std::string FlagProblem(const std::vector<char*>& args) {
       continue;
     gflags::CommandLineFlagInfo info;
     if (!gflags::GetCommandLineFlagInfo(name.c_str(), &info)) {
-      if (eq == std::string::npos && name.rfind("no", 0) == 0 &&
+      if (name.rfind("no", 0) == 0 &&
           gflags::GetCommandLineFlagInfo(name.substr(2).c_str(), &info) && info.type == "bool")
-        continue;
+        continue;  // --noflag (gflags takes --noflag=... as well)
+      if (std::find(undefok.begin(), undefok.end(), name) != undefok.end()) continue;
       return "unknown flag '--" + name + "'";
     }
     std::string value;

@@ -98,6 +98,10 @@ bool HeaderImageSize(const std::vector<uchar>& b, int64_t* width, int64_t* heigh
   if (b.size() >= 4 && b[0] == 0xFF && b[1] == 0xD8) {  // JPEG: walk the markers to a SOFn
     for (size_t at = 2; at + 9 < b.size();) {
       if (b[at] != 0xFF) return false;
+      if (b[at + 1] == 0xFF) {  // fill bytes before a marker
+        ++at;
+        continue;
+      }
       const uchar marker = b[at + 1];
       const uint32_t length = BigEndian(b, at + 2, 2);
       const bool sof =
@@ -128,7 +132,7 @@ bool HeaderImageSize(const std::vector<uchar>& b, int64_t* width, int64_t* heigh
         return false;
       }
     }
-    if (numbers.size() < 2) return false;
+    if (numbers.size() < 2 || numbers[0] <= 0 || numbers[1] <= 0) return false;
     *width = numbers[0];
     *height = numbers[1];
     return true;

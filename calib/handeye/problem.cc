@@ -6,6 +6,7 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
+#include <Eigen/SparseCore>
 
 #include <algorithm>
 #include <chrono>
@@ -330,6 +331,11 @@ class HandEyeProblem {
       for (const HandEyeViewReport& r : result_.views)
         if (!r.used)
           LOG(WARNING) << (r.image_path.empty() ? r.stem : r.image_path) << ": " << r.reason;
+      if (wrong_size > 0) {
+        why << "; " << wrong_size << " image(s) are not of the camchain's size, e.g. "
+            << example_wrong_size;
+        throw HandEyeInputError(why.str());
+      }
       why << ": add poses that turn the " << (eye_in_hand_ ? "flange" : "board") << " by 15-45 "
           << "degrees about at least two different axes, with the board in view";
       throw HandEyeInputError(why.str());
@@ -611,12 +617,21 @@ class HandEyeProblem {
       C.topLeftCorner(n, n) = u.intrinsics[c];  // a radtan4 camera's k3 stays exact (0)
       considered.push_back({intrinsics_[c].data(), C, "cam" + std::to_string(c) + " intrinsics"});
     }
+    if (result_.has_camera1 && !thermal_in_problem_ && u.T_C1_C0) {
+      // No thermal view in the solve: T_H_C1 = X T_C1_C0^-1 with the two independent.
+      C_ee_ = *u.T_C1_C0;
+      C_xe_.setZero();
+    }
+    const bool unlinked_extrinsic = result_.has_camera1 && !thermal_in_problem_ && u.T_C1_C0;
     const bool held_extrinsic = thermal_in_problem_ && !options_.refine_extrinsic && u.T_C1_C0;
     if (held_extrinsic) {
       const Mat6 Ge_inv = Ge.inverse();
       considered.push_back({E_.data(), Ge_inv * *u.T_C1_C0 * Ge_inv.transpose(), "T_C1_C0"});
     }
-    if (considered.empty()) return;
+    if (considered.empty()) {
+      if (unlinked_extrinsic) result_.considered.push_back("T_C1_C0");
+      return;
+    }
 
     // Jacobian over the estimated blocks, then the considered ones (made variable for it).
     ceres::Problem::EvaluateOptions eo;
@@ -641,12 +656,18 @@ class HandEyeProblem {
           "the calibration's uncertainty could not be added to the covariances");
       return;
     }
-    Eigen::MatrixXd J = Eigen::MatrixXd::Zero(crs.num_rows, crs.num_cols);
+    // Sparse: a large set (100 poses x 2 cameras x 500 corners) has 200k rows.
+    std::vector<Eigen::Triplet<double>> entries;
+    entries.reserve(crs.values.size());
     for (int i = 0; i < crs.num_rows; ++i)
-      for (int k = crs.rows[i]; k < crs.rows[i + 1]; ++k) J(i, crs.cols[k]) = crs.values[k];
-    const Eigen::MatrixXd Jx = J.leftCols(num_estimated);
-    const Eigen::MatrixXd A = Jx.transpose() * Jx;
-    const Eigen::MatrixXd B = Jx.transpose() * J.rightCols(num_considered);
+      for (int k = crs.rows[i]; k < crs.rows[i + 1]; ++k)
+        entries.emplace_back(i, crs.cols[k], crs.values[k]);
+    Eigen::SparseMatrix<double> J(crs.num_rows, crs.num_cols);
+    J.setFromTriplets(entries.begin(), entries.end());
+    const Eigen::SparseMatrix<double> Jx = J.leftCols(num_estimated);
+    const Eigen::SparseMatrix<double> Jc = J.rightCols(num_considered);
+    const Eigen::MatrixXd A = Eigen::MatrixXd(Jx.transpose() * Jx);
+    const Eigen::MatrixXd B = Eigen::MatrixXd(Jx.transpose() * Jc);
     const Eigen::MatrixXd G = -A.ldlt().solve(B);
     Eigen::MatrixXd Cc = Eigen::MatrixXd::Zero(num_considered, num_considered);
     int offset = 0;
@@ -673,6 +694,7 @@ class HandEyeProblem {
     C_zz_ = 0.5 * (C_zz_ + C_zz_.transpose());
     C_ee_ = 0.5 * (C_ee_ + C_ee_.transpose());
     for (const ConsideredBlock& b : considered) result_.considered.push_back(b.name);
+    if (unlinked_extrinsic) result_.considered.push_back("T_C1_C0");
   }
 
   /// Covariance of T_H_C1 = X * E^-1 by a numerical Jacobian of the composition.

@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <random>
 #include <set>
 #include <system_error>
 
@@ -26,18 +27,23 @@ OutputSet::OutputSet(fs::path out_dir, std::vector<std::string> owned)
   } else if (!fs::is_directory(out_, ec)) {
     throw OutputError(out_, 0, "exists and is not a folder", "choose another OUT");
   }
-  staging_ = out_ / (".dualspec-staging-" + std::to_string(::getpid()));
-  fs::remove_all(staging_, ec);  // left by a killed run of the same pid
-  fs::create_directory(staging_, ec);
-  if (ec) {
+  // A fresh folder of its own (pid and a random number: two runs into one OUT, or two
+  // containers with the same pid, never share one); an existing one is never reused or removed.
+  std::random_device random;
+  for (int attempt = 0; attempt < 100 && staging_.empty(); ++attempt) {
+    const fs::path candidate =
+        out_ / (".dualspec-staging-" + std::to_string(::getpid()) + "-" + std::to_string(random()));
+    if (fs::create_directory(candidate, ec)) staging_ = candidate;
+  }
+  if (staging_.empty()) {
     if (created_out_) fs::remove(out_, ec);
-    throw OutputError(staging_, 0, "cannot create the staging folder", kWhatToDo);
+    throw OutputError(out_, 0, "cannot create a staging folder in it", kWhatToDo);
   }
 }
 
 OutputSet::~OutputSet() {
   std::error_code ec;
-  fs::remove_all(staging_, ec);
+  if (!staging_.empty()) fs::remove_all(staging_, ec);
   if (!committed_ && created_out_ && fs::is_empty(out_, ec)) fs::remove(out_, ec);
 }
 
@@ -46,7 +52,7 @@ void OutputSet::Commit() {
   std::vector<fs::path> written;  // relative to the staging folder
   for (auto it = fs::recursive_directory_iterator(staging_, ec);
        !ec && it != fs::recursive_directory_iterator(); it.increment(ec)) {
-    if (it->is_regular_file(ec)) written.push_back(fs::relative(it->path(), staging_, ec));
+    if (it->is_regular_file(ec)) written.push_back(it->path().lexically_relative(staging_));
   }
   if (ec)
     throw OutputError(staging_, 0, "cannot list the staged files: " + ec.message(), kWhatToDo);
@@ -62,16 +68,23 @@ void OutputSet::Commit() {
   std::set<fs::path> fresh(written.begin(), written.end());
   for (const std::string& name : owned_) {
     const fs::path path = out_ / name;
-    if (fs::is_directory(path, ec)) {
+    const fs::file_status status = fs::symlink_status(path, ec);
+    if (ec || !fs::exists(status)) continue;
+    if (fs::is_symlink(status)) continue;  // never clean through a link to elsewhere
+    if (fs::is_directory(status)) {
+      // Files only (the iterator does not follow links), named lexically as they were written;
+      // anything that cannot be examined is kept.
       std::vector<fs::path> stale;
       for (auto it = fs::recursive_directory_iterator(path, ec);
            !ec && it != fs::recursive_directory_iterator(); it.increment(ec)) {
-        if (it->is_regular_file(ec) && !fresh.count(fs::relative(it->path(), out_, ec)))
-          stale.push_back(it->path());
+        std::error_code kind;
+        if (it->is_symlink(kind) || !it->is_regular_file(kind) || kind) continue;
+        if (!fresh.count(it->path().lexically_relative(out_))) stale.push_back(it->path());
       }
+      if (ec) continue;
       for (const fs::path& file : stale) fs::remove(file, ec);
-      if (fs::is_empty(path, ec)) fs::remove(path, ec);
-    } else if (fs::exists(path, ec) && !fresh.count(fs::path(name).lexically_normal())) {
+      if (fs::is_empty(path, ec) && !ec) fs::remove(path, ec);
+    } else if (fs::is_regular_file(status) && !fresh.count(fs::path(name).lexically_normal())) {
       fs::remove(path, ec);
     }
   }

@@ -12,7 +12,7 @@ namespace dualspec::io {
 
 class OutputSet {
  public:
-  /// Creates OUT (when missing) and the staging folder OUT/.dualspec-staging-<pid>. `owned`: the
+  /// Creates OUT (when missing) and the staging folder OUT/.dualspec-staging-<pid>-<random>. `owned`: the
   /// names (relative to OUT) of the files and folders this command writes; Commit() removes every
   /// file under them that this run did not write, so that OUT holds one run's result (no
   /// metrics.yaml of an earlier run beside a new trajectory, no extra images of a larger earlier

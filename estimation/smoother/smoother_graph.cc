@@ -72,15 +72,7 @@ void CheckSmootherInput(const io::AslDataset& dataset, const filter::EkfRunResul
   if (dataset.imu.empty()) throw filter::EkfInputError("imu0/data.csv has no rows");
   if (ekf.states.empty())
     throw filter::EkfInputError("the EKF produced no state to initialise the smoother from");
-  const ImuNoiseParams& noise = dataset.sensors.imu;
-  const struct {
-    const char* name;
-    double value;
-  } figures[] = {{"gyroscope_noise_density", noise.gyroscope_noise_density},
-                 {"gyroscope_random_walk", noise.gyroscope_random_walk},
-                 {"accelerometer_noise_density", noise.accelerometer_noise_density},
-                 {"accelerometer_random_walk", noise.accelerometer_random_walk}};
-  for (const auto& figure : figures) {
+  for (const ImuNoiseParams::NamedFigure& figure : dataset.sensors.imu.Figures()) {
     if (!(figure.value > 0.0)) {
       throw filter::EkfInputError(
           std::string("sensors.yaml: imu0.") + figure.name +
@@ -92,7 +84,7 @@ void CheckSmootherInput(const io::AslDataset& dataset, const filter::EkfRunResul
   const int64_t max_gap_ns = static_cast<int64_t>(kMaxBridgedImuGapS * 1e9);
   for (size_t n = 1; n < dataset.imu.size(); ++n) {
     const int64_t gap = dataset.imu[n].t_ns - dataset.imu[n - 1].t_ns;
-    if (dataset.imu[n].t_ns > t_start_ns && gap > max_gap_ns) {
+    if (dataset.imu[n - 1].t_ns >= t_start_ns && gap > max_gap_ns) {  // after the start
       char text[256];
       std::snprintf(text, sizeof(text),
                     "imu0/data.csv: no IMU samples for %.3f s before t = %.9f s (row %zu); the "

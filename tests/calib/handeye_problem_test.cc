@@ -148,6 +148,56 @@ TEST(HandEyeProblem, RobotNoiseIsNotForcedIntoTheCamera) {
   EXPECT_GT(PoseDistance(f.camera0.T, sim.X).second, PoseDistance(r.camera0.T, sim.X).second);
 }
 
+TEST(HandEyeProblem, HeldExtrinsicUncertaintyReachesTheChainWithoutThermalViews) {
+  // Thermal views not used: T_E_C1 is X * T_C1_C0^-1 all the same, and its sigma must carry the
+  // camchain's T_C1_C0 uncertainty (0.05 deg, 0.5 mm per axis), not X's alone.
+  const HandEyeSimulation sim = DefaultHandEyeSimulation(HandEyeSetup::kEyeInHand, 12, 31, 160);
+  std::mt19937_64 rng(32);
+  HandEyeInput input = SyntheticHandEyeInput(sim, SampleHandEyePoses(sim), 0.15, &rng);
+  Eigen::Matrix<double, 6, 6> C_E = Eigen::Matrix<double, 6, 6>::Zero();
+  C_E.diagonal() << Eigen::Vector3d::Constant(std::pow(0.05 * kDeg, 2)),
+      Eigen::Vector3d::Constant(std::pow(0.5e-3, 2));
+  input.calibration_uncertainty.T_C1_C0 = C_E;
+  HandEyeOptions options;
+  options.use_thermal = false;
+  const HandEyeResult r = SolveHandEye(input, options);
+  EXPECT_FALSE(r.thermal_used);
+  EXPECT_EQ(r.considered, std::vector<std::string>{"T_C1_C0"});
+  EXPECT_GE(r.camera1.rotation_sigma_deg.minCoeff(), 0.05);
+  EXPECT_GE(r.camera1.translation_sigma_mm.minCoeff(), 0.5);
+  EXPECT_LT(r.camera0.rotation_sigma_deg.maxCoeff(), 0.05);  // X itself is not widened
+}
+
+TEST(HandEyeProblem, ConsideredIntrinsicsWidenARefinedExtrinsicToo) {
+  // With T_C1_C0 refined (not held), the intrinsics' uncertainty still enters X, the refined
+  // T_C1_C0 and the chained T_E_C1; the estimates stay those of the exact solve.
+  const HandEyeSimulation sim = DefaultHandEyeSimulation(HandEyeSetup::kEyeInHand, 12, 33, 160);
+  std::mt19937_64 rng(34);
+  HandEyeInput input = SyntheticHandEyeInput(sim, SampleHandEyePoses(sim), 0.15, &rng);
+  for (int c = 0; c < 2; ++c) {
+    const Eigen::Index n = input.rig.cameras[c].params.size();
+    Eigen::MatrixXd C = Eigen::MatrixXd::Zero(n, n);
+    C.diagonal().head<4>() = Eigen::Vector4d::Constant(0.25);  // 0.5 px on f and c
+    input.calibration_uncertainty.intrinsics[c] = C;
+  }
+  HandEyeOptions options;
+  options.refine_extrinsic = true;
+  HandEyeOptions exact = options;
+  exact.consider_calibration_uncertainty = false;
+  const HandEyeResult r = SolveHandEye(input, options);
+  const HandEyeResult e = SolveHandEye(input, exact);
+  ASSERT_TRUE(r.extrinsic_refined);
+  EXPECT_EQ(r.considered, (std::vector<std::string>{"cam0 intrinsics", "cam1 intrinsics"}));
+  EXPECT_LT(PoseDistance(r.extrinsic.T, e.extrinsic.T).second, 1e-12);
+  for (const auto& [with, without] :
+       {std::make_pair(r.camera0, e.camera0), std::make_pair(r.camera1, e.camera1),
+        std::make_pair(r.extrinsic, e.extrinsic)}) {
+    EXPECT_GT(with.translation_sigma_mm.norm(), without.translation_sigma_mm.norm());
+    EXPECT_GT(with.rotation_sigma_deg.norm(), without.rotation_sigma_deg.norm());
+    EXPECT_TRUE(with.covariance.isApprox(with.covariance.transpose()));
+  }
+}
+
 TEST(HandEyeProblem, ImageOfAnotherSizeThanTheCamchainsIsSkipped) {
   // An image of another camera in the folder (or the camchain of another rig) would otherwise be
   // solved through the wrong intrinsics: skipped with the reason, and a warning naming it.

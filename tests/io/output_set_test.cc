@@ -79,6 +79,34 @@ TEST(OutputSet, ReRunRemovesWhatItOwnsAndDidNotWrite) {
   EXPECT_EQ(ReadText(out / "notes.txt"), "the user's own file");  // not owned: kept
 }
 
+TEST(OutputSet, NothingIsRemovedThroughALink) {
+  // An owned folder that links to the user's disk: this run's file lands there, and neither the
+  // user's files nor the link are cleaned away.
+  const fs::path dir = dualspec::testing::ScratchDir("set");
+  WriteText(dir / "elsewhere" / "user_0001.png", "the user's");
+  fs::create_directories(dir / "OUT");
+  fs::create_directory_symlink(dir / "elsewhere", dir / "OUT" / "visible");
+  OutputSet set(dir / "OUT", {"visible"});
+  WriteFileAtomically(set.dir() / "visible" / "view_0000.png", "v");
+  set.Commit();
+  EXPECT_EQ(ReadText(dir / "elsewhere" / "user_0001.png"), "the user's");
+  EXPECT_EQ(ReadText(dir / "elsewhere" / "view_0000.png"), "v");
+  EXPECT_TRUE(fs::is_symlink(dir / "OUT" / "visible"));
+}
+
+TEST(OutputSet, TwoRunsIntoOneOutDoNotShareAStagingFolder) {
+  const fs::path out = dualspec::testing::ScratchDir("set") / "OUT";
+  OutputSet a(out), b(out);
+  EXPECT_NE(a.dir(), b.dir());
+  WriteFileAtomically(a.dir() / "x.txt", "a");
+  WriteFileAtomically(b.dir() / "y.txt", "b");
+  a.Commit();
+  EXPECT_TRUE(fs::exists(out / "x.txt"));
+  EXPECT_FALSE(fs::exists(out / "y.txt"));  // b's file stays b's until b commits
+  b.Commit();
+  EXPECT_EQ(ReadText(out / "y.txt"), "b");
+}
+
 TEST(OutputSet, OutThatIsAFileIsRefused) {
   const fs::path file = dualspec::testing::ScratchDir("set") / "file";
   WriteText(file, "x");

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <sstream>
@@ -78,20 +79,25 @@ struct ImuNoiseParams {
     return ContinuousBiasCovariance() * dt;
   }
 
+  /// The four noise figures with their Kalibr names (for checks and messages).
+  struct NamedFigure {
+    const char* name;
+    double value;
+  };
+  std::array<NamedFigure, 4> Figures() const {
+    return {{{"gyroscope_noise_density", gyroscope_noise_density},
+             {"gyroscope_random_walk", gyroscope_random_walk},
+             {"accelerometer_noise_density", accelerometer_noise_density},
+             {"accelerometer_random_walk", accelerometer_random_walk}}};
+  }
+
   /// Empty when valid, else what is wrong: every figure must be finite and non-negative (zero
   /// means an ideal sensor), the update rate finite and positive.
   std::string Validate() const {
     std::ostringstream why;
     if (!(std::isfinite(update_rate_hz) && update_rate_hz > 0.0))
       why << "update_rate must be a positive rate in Hz (got " << update_rate_hz << "); ";
-    const struct {
-      const char* name;
-      double value;
-    } figures[] = {{"gyroscope_noise_density", gyroscope_noise_density},
-                   {"gyroscope_random_walk", gyroscope_random_walk},
-                   {"accelerometer_noise_density", accelerometer_noise_density},
-                   {"accelerometer_random_walk", accelerometer_random_walk}};
-    for (const auto& f : figures) {
+    for (const NamedFigure& f : Figures()) {
       if (!(std::isfinite(f.value) && f.value >= 0.0))
         why << f.name << " must be finite and non-negative (got " << f.value << "); ";
     }
