@@ -13,6 +13,7 @@
 
 #include "apps/command.h"
 #include "estimation/io/error.h"
+#include "estimation/io/output_set.h"
 #include "estimation/smoother/allocator_policy.h"
 
 namespace dualspec::app {
@@ -156,7 +157,8 @@ int main(int argc, char** argv) {
     std::cerr << "dualspec " << command->name << ": error: " << e.what() << "\n";
     return kExitBadInput;
   } catch (const std::exception& e) {
-    std::cerr << "dualspec " << command->name << ": error: " << e.what() << "\n";
+    std::cerr << "dualspec " << command->name
+              << ": error: " << dualspec::io::WithoutStagingFolders(e.what()) << "\n";
     return kExitFailure;
   }
 }

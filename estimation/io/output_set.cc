@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <random>
+#include <regex>
 #include <set>
 #include <system_error>
 
@@ -90,6 +91,11 @@ void OutputSet::Commit() {
   }
   committed_ = true;
   fs::remove_all(staging_, ec);
+}
+
+std::string WithoutStagingFolders(std::string message) {
+  static const std::regex kStaging("/?\\.dualspec-staging-[0-9]+-[0-9]+");
+  return std::regex_replace(message, kStaging, "");
 }
 
 }  // namespace dualspec::io

@@ -12,11 +12,11 @@ namespace dualspec::io {
 
 class OutputSet {
  public:
-  /// Creates OUT (when missing) and the staging folder OUT/.dualspec-staging-<pid>-<random>. `owned`: the
-  /// names (relative to OUT) of the files and folders this command writes; Commit() removes every
-  /// file under them that this run did not write, so that OUT holds one run's result (no
-  /// metrics.yaml of an earlier run beside a new trajectory, no extra images of a larger earlier
-  /// set). OutputError when the folders cannot be made.
+  /// Creates OUT (when missing) and the staging folder OUT/.dualspec-staging-<pid>-<random>.
+  /// `owned`: the names (relative to OUT) of the files and folders this command writes; Commit()
+  /// removes every file under them that this run did not write, so that OUT holds one run's result
+  /// (no metrics.yaml of an earlier run beside a new trajectory, no extra images of a larger
+  /// earlier set). OutputError when the folders cannot be made.
   explicit OutputSet(std::filesystem::path out_dir, std::vector<std::string> owned = {});
   /// Without Commit(): removes the staging folder, and OUT if this object created it and it is
   /// empty again.
@@ -40,5 +40,9 @@ class OutputSet {
   bool created_out_ = false;
   bool committed_ = false;
 };
+
+/// `message` with every staging folder taken out of its paths ("OUT/.dualspec-staging-12-34/a.csv"
+/// reads "OUT/a.csv"): an error names the file as the user will find it.
+std::string WithoutStagingFolders(std::string message);
 
 }  // namespace dualspec::io

@@ -107,6 +107,12 @@ TEST(OutputSet, TwoRunsIntoOneOutDoNotShareAStagingFolder) {
   EXPECT_EQ(ReadText(out / "y.txt"), "b");
 }
 
+TEST(OutputSet, ErrorsNameTheFileAsTheUserWillFindIt) {
+  EXPECT_EQ(WithoutStagingFolders("/data/OUT/.dualspec-staging-123-4567/batch/sigma.csv: bad"),
+            "/data/OUT/batch/sigma.csv: bad");
+  EXPECT_EQ(WithoutStagingFolders("OUT/sigma.csv: fine"), "OUT/sigma.csv: fine");
+}
+
 TEST(OutputSet, OutThatIsAFileIsRefused) {
   const fs::path file = dualspec::testing::ScratchDir("set") / "file";
   WriteText(file, "x");
