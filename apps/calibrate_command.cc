@@ -159,8 +159,7 @@ int Run() {
   output.python = FLAGS_python;
   output.set_dir = set.root;
   {
-    io::OutputSet outputs(FLAGS_out, {"camchain.yaml", "residuals.csv", "corners.vnl",
-                                      "camchain_opencv.yml", "report.html"});  // all or nothing
+    io::OutputSet outputs(FLAGS_out);  // all or nothing
     calib::WriteCalibrationOutputs(result, outputs.dir(), output);
     outputs.Commit();
   }

@@ -66,10 +66,11 @@ int Run() {
     }
   }
   // All or nothing (a mode whose run cannot be written leaves OUT as it was).
-  std::vector<std::string> owned = {"metrics.csv", "metrics.md", "report.html"};
-  for (const smoother::ModeComparison& m : result.modes)
-    for (const char* name : {"trajectory.tum", "sigma.csv", "updates.csv", "metrics.yaml"})
-      owned.push_back(m.mode + "/" + name);
+  std::vector<io::OwnedFiles> owned;  // a mode's optional files an earlier run may have left
+  for (const smoother::ModeComparison& m : result.modes) {
+    owned.push_back({m.mode, "sigma\\.csv", "sigma_theta"});
+    owned.push_back({m.mode, "metrics\\.yaml", "dualspec estimate"});
+  }
   io::OutputSet outputs(out, owned);
   for (const smoother::ModeComparison& m : result.modes)
     filter::WriteEkfOutputs(outputs.dir() / m.mode, m.run, m.metrics ? &*m.metrics : nullptr);

@@ -185,8 +185,9 @@ int Run() {
   }
   // All or nothing: the files land in OUT together, and an earlier run's metrics.yaml or
   // calibration.yaml does not stay beside this run's trajectory.
-  io::OutputSet outputs(
-      out, {"trajectory.tum", "sigma.csv", "updates.csv", "metrics.yaml", "calibration.yaml"});
+  io::OutputSet outputs(out, {{"", "sigma\\.csv", "sigma_theta"},
+                              {"", "metrics\\.yaml", "dualspec estimate"},
+                              {"", "calibration\\.yaml", "camera-IMU calibration"}});
   filter::WriteEkfOutputs(outputs.dir(), run, metrics ? &*metrics : nullptr);
   if (estimates_calibration)
     io::WriteFileAtomically(outputs.dir() / "calibration.yaml", calibration_yaml);
@@ -203,8 +204,9 @@ int Run() {
   if (run.counts.warnings > static_cast<int>(run.warnings.size()))
     std::cerr << "dualspec estimate: " << run.counts.warnings - run.warnings.size()
               << " more warnings\n";
-  std::printf("  wrote trajectory.tum, sigma.csv, updates.csv%s%s\n",
-              metrics ? ", metrics.yaml" : "", estimates_calibration ? ", calibration.yaml" : "");
+  std::printf("  wrote trajectory.tum%s, updates.csv%s%s\n",
+              fs::exists(out / "sigma.csv") ? ", sigma.csv" : "", metrics ? ", metrics.yaml" : "",
+              estimates_calibration ? ", calibration.yaml" : "");
   return kExitOk;
 }
 

@@ -143,7 +143,7 @@ int Run() {
                     p.robot_correction_mm, p.reason});
   }
   const std::filesystem::path dir = FLAGS_out;
-  io::OutputSet outputs(dir, {"handeye.yaml", "handeye_poses.csv"});  // all or nothing
+  io::OutputSet outputs(dir);  // all or nothing
   io::WriteHandEye(outputs.dir() / "handeye.yaml", out);
   io::WriteHandEyePoseReport(outputs.dir() / "handeye_poses.csv", rows);
   outputs.Commit();

@@ -596,13 +596,25 @@ void WriteEkfOutputs(const std::filesystem::path& out_dir, const EkfRunResult& r
   std::vector<io::StampedPose> poses;
   poses.reserve(run.states.size());
   std::string sigma = SigmaCsvHeader(run.error_dim);
+  // A smoother whose marginal covariances failed gives no sigma at all (it warns "sigma.csv and
+  // NEES are left out"): the trajectory is still written, sigma.csv is not.
+  const bool no_sigma = !run.states.empty() && std::all_of(run.states.begin(), run.states.end(),
+                                                           [](const EkfStateRecord& r) {
+                                                             return r.sigma.array().isNaN().all();
+                                                           });
   for (const EkfStateRecord& r : run.states) {
-    if (!r.state.R_T_I.allFinite() || !r.state.p_T_I.allFinite() || !r.sigma.allFinite() ||
-        r.sigma.size() != run.error_dim)
-      throw io::OutputError(out_dir / "sigma.csv", 0,
-                            "the filter state at " + FormatSeconds(r.state.t_ns) +
-                                " s is not finite; nothing was written",
+    const bool state_finite = r.state.R_T_I.allFinite() && r.state.p_T_I.allFinite();
+    const bool sigma_ok = no_sigma || (r.sigma.allFinite() && r.sigma.size() == run.error_dim);
+    if (!state_finite || !sigma_ok) {
+      // Say what the estimator said about it (e.g. a covariance it could not compute).
+      const std::string said =
+          run.warnings.empty() ? std::string() : " (" + run.warnings.front() + ")";
+      throw io::OutputError(out_dir / (state_finite ? "sigma.csv" : "trajectory.tum"), 0,
+                            std::string(state_finite ? "the 1-sigma" : "the state") + " at " +
+                                FormatSeconds(r.state.t_ns) + " s is not finite" + said +
+                                "; nothing was written",
                             "report this with the dataset");
+    }
     poses.push_back({r.state.t_ns, r.state.T_T_I()});
     std::string line = std::to_string(r.state.t_ns);
     for (int k = 0; k < r.sigma.size(); ++k) {
@@ -626,7 +638,7 @@ void WriteEkfOutputs(const std::filesystem::path& out_dir, const EkfRunResult& r
   const std::string metrics_yaml = metrics ? metrics::FormatMetricsYaml(*metrics) : std::string();
 
   io::WriteTum(out_dir / "trajectory.tum", poses);
-  io::WriteFileAtomically(out_dir / "sigma.csv", sigma);
+  if (!no_sigma) io::WriteFileAtomically(out_dir / "sigma.csv", sigma);
   io::WriteFileAtomically(out_dir / "updates.csv", updates);
   if (metrics) io::WriteFileAtomically(out_dir / "metrics.yaml", metrics_yaml);
 }

@@ -240,7 +240,8 @@ std::string SigmaCsvHeader(int error_dim);
 
 /// Writes OUT/trajectory.tum, OUT/sigma.csv, OUT/updates.csv and, when `metrics` is given,
 /// OUT/metrics.yaml (docs/ekf.md, "Outputs"). Every file is formatted and checked before the
-/// first is written, and each is replaced atomically; io::OutputError otherwise.
+/// first is written, and each is replaced atomically; io::OutputError otherwise. A run without
+/// any sigma (every entry NaN: a smoother whose covariances failed) has no sigma.csv.
 void WriteEkfOutputs(const std::filesystem::path& out_dir, const EkfRunResult& run,
                      const metrics::EkfMetrics* metrics);
 

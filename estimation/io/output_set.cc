@@ -1,7 +1,9 @@
 #include "estimation/io/output_set.h"
 
+#include <sys/stat.h>
 #include <unistd.h>
 
+#include <fstream>
 #include <random>
 #include <regex>
 #include <set>
@@ -18,13 +20,18 @@ constexpr char kWhatToDo[] = "check that OUT is writable and the disk has space"
 
 }  // namespace
 
-OutputSet::OutputSet(fs::path out_dir, std::vector<std::string> owned)
+OutputSet::OutputSet(fs::path out_dir, std::vector<OwnedFiles> owned)
     : out_(std::move(out_dir)), owned_(std::move(owned)) {
   std::error_code ec;
   if (!fs::exists(out_, ec)) {
+    // The topmost missing folder: on failure everything this run created goes again.
+    fs::path root = fs::absolute(out_, ec).lexically_normal();
+    while (root.has_parent_path() && root.parent_path() != root &&
+           !fs::exists(root.parent_path(), ec))
+      root = root.parent_path();
     fs::create_directories(out_, ec);
     if (ec) throw OutputError(out_, 0, "cannot create the folder: " + ec.message(), kWhatToDo);
-    created_out_ = true;
+    created_root_ = root;
   } else if (!fs::is_directory(out_, ec)) {
     throw OutputError(out_, 0, "exists and is not a folder", "choose another OUT");
   }
@@ -37,7 +44,7 @@ OutputSet::OutputSet(fs::path out_dir, std::vector<std::string> owned)
     if (fs::create_directory(candidate, ec)) staging_ = candidate;
   }
   if (staging_.empty()) {
-    if (created_out_) fs::remove(out_, ec);
+    RemoveCreatedFolders();
     throw OutputError(out_, 0, "cannot create a staging folder in it", kWhatToDo);
   }
 }
@@ -45,7 +52,17 @@ OutputSet::OutputSet(fs::path out_dir, std::vector<std::string> owned)
 OutputSet::~OutputSet() {
   std::error_code ec;
   if (!staging_.empty()) fs::remove_all(staging_, ec);
-  if (!committed_ && created_out_ && fs::is_empty(out_, ec)) fs::remove(out_, ec);
+  if (!committed_) RemoveCreatedFolders();
+}
+
+void OutputSet::RemoveCreatedFolders() {
+  if (created_root_.empty()) return;
+  std::error_code ec;
+  // From OUT up to the topmost created folder, each only if empty (nothing else was put there).
+  for (fs::path dir = fs::absolute(out_, ec).lexically_normal(); !ec; dir = dir.parent_path()) {
+    if (!fs::is_empty(dir, ec) || ec || !fs::remove(dir, ec)) break;
+    if (dir == created_root_ || !dir.has_parent_path() || dir.parent_path() == dir) break;
+  }
 }
 
 void OutputSet::Commit() {
@@ -57,6 +74,26 @@ void OutputSet::Commit() {
   }
   if (ec)
     throw OutputError(staging_, 0, "cannot list the staged files: " + ec.message(), kWhatToDo);
+  // Every move must succeed once the first is made: check them all first.
+  struct stat staging_stat {};
+  if (::stat(staging_.c_str(), &staging_stat) != 0)
+    throw OutputError(staging_, 0, "cannot examine the staging folder", kWhatToDo);
+  for (const fs::path& name : written) {
+    const fs::path target = out_ / name;
+    if (fs::is_directory(target, ec))
+      throw OutputError(target, 0, "is a folder; nothing was written", "move it out of OUT");
+    fs::path existing = target.parent_path();
+    while (!fs::exists(existing, ec) && existing != out_) existing = existing.parent_path();
+    struct stat at {};
+    if (!fs::is_directory(existing, ec) || ::stat(existing.c_str(), &at) != 0)
+      throw OutputError(existing, 0, "is not a folder; nothing was written",
+                        "move it out of OUT, or choose another OUT");
+    if (at.st_dev != staging_stat.st_dev)
+      throw OutputError(existing, 0,
+                        "is on another file system than OUT (a link or mount inside OUT); nothing "
+                        "was written",
+                        "replace the link by a folder, or choose another OUT");
+  }
   for (const fs::path& name : written) {
     const fs::path target = out_ / name;
     fs::create_directories(target.parent_path(), ec);
@@ -64,30 +101,32 @@ void OutputSet::Commit() {
     if (ec)
       throw OutputError(target, 0, "cannot move the result in place: " + ec.message(), kWhatToDo);
   }
-  // What an earlier run left under the owned names (files, or every file in an owned folder)
-  // and this one did not write.
-  std::set<fs::path> fresh(written.begin(), written.end());
-  for (const std::string& name : owned_) {
-    const fs::path path = out_ / name;
-    const fs::file_status status = fs::symlink_status(path, ec);
-    if (ec || !fs::exists(status)) continue;
-    if (fs::is_symlink(status)) continue;  // never clean through a link to elsewhere
-    if (fs::is_directory(status)) {
-      // Files only (the iterator does not follow links), named lexically as they were written;
-      // anything that cannot be examined is kept.
-      std::vector<fs::path> stale;
-      for (auto it = fs::recursive_directory_iterator(path, ec);
-           !ec && it != fs::recursive_directory_iterator(); it.increment(ec)) {
-        std::error_code kind;
-        if (it->is_symlink(kind) || !it->is_regular_file(kind) || kind) continue;
-        if (!fresh.count(it->path().lexically_relative(out_))) stale.push_back(it->path());
+  // What an earlier run left under the owned names and this one did not write. Only regular
+  // files directly in the named folders, never through a link; anything unclear is kept.
+  const std::set<fs::path> fresh(written.begin(), written.end());
+  for (const OwnedFiles& owned : owned_) {
+    const fs::path folder = owned.folder.empty() ? out_ : out_ / owned.folder;
+    const fs::file_status status = fs::symlink_status(folder, ec);
+    if (ec || !fs::is_directory(status)) continue;  // missing, or a link: left alone
+    const std::regex pattern(owned.name_pattern);
+    std::vector<fs::path> stale;
+    for (auto it = fs::directory_iterator(folder, ec); !ec && it != fs::directory_iterator();
+         it.increment(ec)) {
+      std::error_code kind;
+      if (it->is_symlink(kind) || !it->is_regular_file(kind) || kind) continue;
+      const std::string file_name = it->path().filename().string();
+      if (!std::regex_match(file_name, pattern)) continue;
+      if (fresh.count(it->path().lexically_relative(out_))) continue;
+      if (!owned.first_line_contains.empty()) {
+        std::ifstream in(it->path());
+        std::string first;
+        std::getline(in, first);
+        if (first.find(owned.first_line_contains) == std::string::npos) continue;
       }
-      if (ec) continue;
-      for (const fs::path& file : stale) fs::remove(file, ec);
-      if (fs::is_empty(path, ec) && !ec) fs::remove(path, ec);
-    } else if (fs::is_regular_file(status) && !fresh.count(fs::path(name).lexically_normal())) {
-      fs::remove(path, ec);
+      stale.push_back(it->path());
     }
+    if (ec) continue;
+    for (const fs::path& file : stale) fs::remove(file, ec);
   }
   committed_ = true;
   fs::remove_all(staging_, ec);

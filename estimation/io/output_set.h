@@ -10,14 +10,24 @@
 
 namespace dualspec::io {
 
+/// Files a command writes that an earlier run may have left and this one may not rewrite: the
+/// files directly in `folder` (relative to OUT, "" = OUT itself; not its subfolders) whose name
+/// matches `name_pattern` (ECMAScript regex, whole name) and, when `first_line_contains` is not
+/// empty, whose first line contains it (so a user's own file of that name is never taken).
+struct OwnedFiles {
+  std::string folder;
+  std::string name_pattern;
+  std::string first_line_contains;
+};
+
 class OutputSet {
  public:
-  /// Creates OUT (when missing) and the staging folder OUT/.dualspec-staging-<pid>-<random>.
-  /// `owned`: the names (relative to OUT) of the files and folders this command writes; Commit()
-  /// removes every file under them that this run did not write, so that OUT holds one run's result
-  /// (no metrics.yaml of an earlier run beside a new trajectory, no extra images of a larger
-  /// earlier set). OutputError when the folders cannot be made.
-  explicit OutputSet(std::filesystem::path out_dir, std::vector<std::string> owned = {});
+  /// Creates OUT (when missing, with its missing parents) and a staging folder
+  /// OUT/.dualspec-staging-<pid>-<random> of its own. Commit() removes the `owned` files this run
+  /// did not write, so that OUT holds one run's result (no metrics.yaml of an earlier run beside
+  /// a new trajectory, no images of a larger earlier simulated set). OutputError when the folders
+  /// cannot be made.
+  explicit OutputSet(std::filesystem::path out_dir, std::vector<OwnedFiles> owned = {});
   /// Without Commit(): removes the staging folder, and OUT if this object created it and it is
   /// empty again.
   ~OutputSet();
@@ -28,16 +38,19 @@ class OutputSet {
   const std::filesystem::path& dir() const { return staging_; }
   const std::filesystem::path& out_dir() const { return out_; }
 
-  /// Moves every file written into the staging folder to the same place in OUT (a rename on one
-  /// file system, so each is replaced at once), removes the owned names not written, then the
-  /// staging folder. OutputError if a move fails (files moved before it stay moved).
+  /// Checks that every staged file can be moved into place (its folder in OUT is a folder on the
+  /// staging folder's file system, the target is not a folder), then moves each (a rename, so each
+  /// is replaced at once), removes the owned files not written, then the staging folder.
+  /// OutputError, with nothing moved, when a check fails.
   void Commit();
 
  private:
+  void RemoveCreatedFolders();
+
   std::filesystem::path out_;
   std::filesystem::path staging_;
-  std::vector<std::string> owned_;
-  bool created_out_ = false;
+  std::vector<OwnedFiles> owned_;
+  std::filesystem::path created_root_;  ///< the topmost folder this object created, if any
   bool committed_ = false;
 };
 

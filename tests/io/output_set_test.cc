@@ -22,7 +22,7 @@ using testing::WriteText;
 TEST(OutputSet, CommitMovesEverythingIntoPlace) {
   const fs::path out = dualspec::testing::ScratchDir("set") / "OUT";
   {
-    OutputSet set(out, {"a.txt", "mode/b.txt"});
+    OutputSet set(out);
     EXPECT_TRUE(fs::is_directory(set.dir()));
     EXPECT_EQ(set.dir().parent_path(), out);
     WriteFileAtomically(set.dir() / "a.txt", "a");
@@ -45,16 +45,16 @@ TEST(OutputSet, FailureHalfWayLeavesOutAsItWas) {
   const fs::path dir = dualspec::testing::ScratchDir("set");
   // A new OUT: removed again.
   try {
-    OutputSet set(dir / "NEW", {"a.txt"});
+    OutputSet set(dir / "NEW" / "deeper");
     WriteFileAtomically(set.dir() / "a.txt", "a");
     throw std::runtime_error("the second writer failed");
   } catch (const std::runtime_error&) {
   }
-  EXPECT_FALSE(fs::exists(dir / "NEW"));
+  EXPECT_FALSE(fs::exists(dir / "NEW"));  // every folder the run created goes again
   // An existing OUT keeps its earlier result untouched.
   WriteText(dir / "OLD" / "a.txt", "old");
   try {
-    OutputSet set(dir / "OLD", {"a.txt", "b.txt"});
+    OutputSet set(dir / "OLD");
     WriteFileAtomically(set.dir() / "a.txt", "new");
     throw std::runtime_error("the second writer failed");
   } catch (const std::runtime_error&) {
@@ -63,12 +63,17 @@ TEST(OutputSet, FailureHalfWayLeavesOutAsItWas) {
   EXPECT_EQ(std::distance(fs::directory_iterator(dir / "OLD"), fs::directory_iterator()), 1);
 }
 
-TEST(OutputSet, ReRunRemovesWhatItOwnsAndDidNotWrite) {
+TEST(OutputSet, ReRunRemovesOnlyItsOwnStaleFiles) {
   const fs::path out = dualspec::testing::ScratchDir("set") / "OUT";
-  WriteText(out / "metrics.yaml", "an earlier run with ground truth");
+  WriteText(out / "metrics.yaml", "# dualspec estimate: an earlier run with ground truth\n");
   WriteText(out / "images" / "view_0039.png", "an earlier, larger set");
+  WriteText(out / "images" / "holiday.jpg", "the user's own image");
+  WriteText(out / "images" / "sub" / "view_0001.png", "in a subfolder: not ours");
+  WriteText(out / "calibration.yaml", "the user's own calibration\n");
   WriteText(out / "notes.txt", "the user's own file");
-  OutputSet set(out, {"trajectory.tum", "metrics.yaml", "images"});
+  OutputSet set(out, {{"", "metrics\\.yaml", "dualspec estimate"},
+                      {"", "calibration\\.yaml", "camera-IMU calibration"},
+                      {"images", "view_[0-9]+\\.png", ""}});
   WriteFileAtomically(set.dir() / "trajectory.tum", "t");
   WriteFileAtomically(set.dir() / "images" / "view_0000.png", "v");
   set.Commit();
@@ -76,7 +81,22 @@ TEST(OutputSet, ReRunRemovesWhatItOwnsAndDidNotWrite) {
   EXPECT_FALSE(fs::exists(out / "metrics.yaml"));
   EXPECT_TRUE(fs::exists(out / "images" / "view_0000.png"));
   EXPECT_FALSE(fs::exists(out / "images" / "view_0039.png"));
-  EXPECT_EQ(ReadText(out / "notes.txt"), "the user's own file");  // not owned: kept
+  EXPECT_EQ(ReadText(out / "images" / "holiday.jpg"), "the user's own image");
+  EXPECT_TRUE(fs::exists(out / "images" / "sub" / "view_0001.png"));
+  EXPECT_EQ(ReadText(out / "calibration.yaml"), "the user's own calibration\n");
+  EXPECT_EQ(ReadText(out / "notes.txt"), "the user's own file");
+}
+
+TEST(OutputSet, AMoveThatWouldFailIsFoundBeforeAnythingMoves) {
+  // OUT/batch is a file where the run writes OUT/batch/sigma.csv: refused with nothing moved.
+  const fs::path out = dualspec::testing::ScratchDir("set") / "OUT";
+  WriteText(out / "batch", "a file");
+  OutputSet set(out);
+  WriteFileAtomically(set.dir() / "ekf" / "sigma.csv", "e");
+  WriteFileAtomically(set.dir() / "batch" / "sigma.csv", "b");
+  EXPECT_THROW(set.Commit(), OutputError);
+  EXPECT_FALSE(fs::exists(out / "ekf"));
+  EXPECT_EQ(ReadText(out / "batch"), "a file");
 }
 
 TEST(OutputSet, NothingIsRemovedThroughALink) {
@@ -86,7 +106,7 @@ TEST(OutputSet, NothingIsRemovedThroughALink) {
   WriteText(dir / "elsewhere" / "user_0001.png", "the user's");
   fs::create_directories(dir / "OUT");
   fs::create_directory_symlink(dir / "elsewhere", dir / "OUT" / "visible");
-  OutputSet set(dir / "OUT", {"visible"});
+  OutputSet set(dir / "OUT", {{"visible", ".*", ""}});
   WriteFileAtomically(set.dir() / "visible" / "view_0000.png", "v");
   set.Commit();
   EXPECT_EQ(ReadText(dir / "elsewhere" / "user_0001.png"), "the user's");
