@@ -90,6 +90,14 @@ CameraIntrinsics ReadCamera(const YamlNode& cam, CamchainExtras* extras) {
                         ", fy = " + FormatDouble(k[1]) + ")",
                     "write intrinsics: [fx, fy, cx, cy] with fx, fy in pixels");
   }
+  // 1e6 px is a field of view of a few milliradians on the largest sensor: beyond it, a unit or
+  // typing error (every corner would project far outside the image).
+  if (k[0] > 1e6 || k[1] > 1e6 || std::abs(k[2]) > 1e6 || std::abs(k[3]) > 1e6) {
+    intrinsics.Fail("intrinsics beyond any camera (fx = " + FormatDouble(k[0]) +
+                        ", fy = " + FormatDouble(k[1]) + ", cx = " + FormatDouble(k[2]) +
+                        ", cy = " + FormatDouble(k[3]) + "; at most 1e6 px)",
+                    "write intrinsics: [fx, fy, cx, cy] in pixels");
+  }
 
   const YamlNode distortion_model =
       cam.Get("distortion_model", "add distortion_model: radtan or equidistant");

@@ -1,8 +1,11 @@
 #include "estimation/io/output_set.h"
 
+#include <signal.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <cerrno>
+#include <chrono>
 #include <fstream>
 #include <random>
 #include <regex>
@@ -35,6 +38,7 @@ OutputSet::OutputSet(fs::path out_dir, std::vector<OwnedFiles> owned)
   } else if (!fs::is_directory(out_, ec)) {
     throw OutputError(out_, 0, "exists and is not a folder", "choose another OUT");
   }
+  RemoveAbandonedStaging();
   // A fresh folder of its own (pid and a random number: two runs into one OUT, or two
   // containers with the same pid, never share one); an existing one is never reused or removed.
   std::random_device random;
@@ -53,6 +57,29 @@ OutputSet::~OutputSet() {
   std::error_code ec;
   if (!staging_.empty()) fs::remove_all(staging_, ec);
   if (!committed_) RemoveCreatedFolders();
+}
+
+void OutputSet::RemoveAbandonedStaging() {
+  // A run killed outright (SIGKILL, SIGINT) leaves its staging folder. Removed only when its
+  // process is gone (this machine's pid) and it is an hour old, so that a live run elsewhere
+  // (another container writing into the same OUT) is never touched.
+  static const std::regex kName("\\.dualspec-staging-([0-9]+)-[0-9]+");
+  std::error_code ec;
+  const auto now = fs::file_time_type::clock::now();
+  std::vector<fs::path> abandoned;
+  for (auto it = fs::directory_iterator(out_, ec); !ec && it != fs::directory_iterator();
+       it.increment(ec)) {
+    std::smatch match;
+    const std::string name = it->path().filename().string();
+    std::error_code kind;
+    if (!std::regex_match(name, match, kName) || it->is_symlink(kind) || !it->is_directory(kind))
+      continue;
+    const long pid = std::stol(match[1].str());
+    const bool gone = pid > 0 && ::kill(static_cast<pid_t>(pid), 0) != 0 && errno == ESRCH;
+    const auto written = fs::last_write_time(it->path(), kind);
+    if (gone && !kind && now - written > std::chrono::hours(1)) abandoned.push_back(it->path());
+  }
+  for (const fs::path& dir : abandoned) fs::remove_all(dir, ec);
 }
 
 void OutputSet::RemoveCreatedFolders() {

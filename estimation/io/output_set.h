@@ -45,6 +45,7 @@ class OutputSet {
   void Commit();
 
  private:
+  void RemoveAbandonedStaging();
   void RemoveCreatedFolders();
 
   std::filesystem::path out_;

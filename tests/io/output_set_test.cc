@@ -4,6 +4,9 @@
 
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
+#include <chrono>
 #include <filesystem>
 #include <stdexcept>
 #include <string>
@@ -131,6 +134,23 @@ TEST(OutputSet, ErrorsNameTheFileAsTheUserWillFindIt) {
   EXPECT_EQ(WithoutStagingFolders("/data/OUT/.dualspec-staging-123-4567/batch/sigma.csv: bad"),
             "/data/OUT/batch/sigma.csv: bad");
   EXPECT_EQ(WithoutStagingFolders("OUT/sigma.csv: fine"), "OUT/sigma.csv: fine");
+}
+
+TEST(OutputSet, AStagingFolderOfAKilledRunGoesAfterAnHour) {
+  // Left by a run killed outright: removed by the next run once its process is gone and it is an
+  // hour old; a fresh one, or one of a live process, stays.
+  const fs::path out = dualspec::testing::ScratchDir("set") / "OUT";
+  const fs::path dead_old = out / ".dualspec-staging-999999999-1";
+  const fs::path dead_new = out / ".dualspec-staging-999999999-2";
+  const fs::path live_old = out / (".dualspec-staging-" + std::to_string(::getpid()) + "-3");
+  for (const fs::path& dir : {dead_old, dead_new, live_old}) WriteText(dir / "sigma.csv", "x");
+  const auto two_hours_ago = fs::file_time_type::clock::now() - std::chrono::hours(2);
+  fs::last_write_time(dead_old, two_hours_ago);
+  fs::last_write_time(live_old, two_hours_ago);
+  { OutputSet set(out); }
+  EXPECT_FALSE(fs::exists(dead_old));
+  EXPECT_TRUE(fs::exists(dead_new));
+  EXPECT_TRUE(fs::exists(live_old));
 }
 
 TEST(OutputSet, OutThatIsAFileIsRefused) {
