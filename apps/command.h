@@ -44,8 +44,9 @@ inline std::string OutFolderProblem(const std::string& out) {
   return "";
 }
 
-/// For the simulators, which replace their whole output folders: an existing non-empty OUT must be
-/// an earlier simulated set (it has truth/), so that no one's own images are replaced. "" if fine.
+/// For the simulators, which overwrite and clean up view_NNNN images and truth files: an existing
+/// non-empty OUT must be an earlier simulated set (it has truth/), so that no one's own images are
+/// replaced. "" if fine.
 inline std::string SimulatedSetOutProblem(const std::string& out) {
   std::error_code ec;
   namespace fs = std::filesystem;

@@ -25,6 +25,7 @@
 #include "estimation/io/error.h"
 #include "estimation/models/camera/camera.h"
 #include "estimation/models/geometry/so3.h"
+#include "estimation/models/sparse_jacobian.h"
 
 namespace dualspec::calib {
 namespace {
@@ -617,12 +618,12 @@ class HandEyeProblem {
       C.topLeftCorner(n, n) = u.intrinsics[c];  // a radtan4 camera's k3 stays exact (0)
       considered.push_back({intrinsics_[c].data(), C, "cam" + std::to_string(c) + " intrinsics"});
     }
-    if (result_.has_camera1 && !thermal_in_problem_ && u.T_C1_C0) {
-      // No thermal view in the solve: T_H_C1 = X T_C1_C0^-1 with the two independent.
+    // No thermal view in the solve: T_H_C1 = X T_C1_C0^-1 with the two independent.
+    const bool unlinked_extrinsic = result_.has_camera1 && !thermal_in_problem_ && u.T_C1_C0;
+    if (unlinked_extrinsic) {
       C_ee_ = *u.T_C1_C0;
       C_xe_.setZero();
     }
-    const bool unlinked_extrinsic = result_.has_camera1 && !thermal_in_problem_ && u.T_C1_C0;
     const bool held_extrinsic = thermal_in_problem_ && !options_.refine_extrinsic && u.T_C1_C0;
     if (held_extrinsic) {
       const Mat6 Ge_inv = Ge.inverse();
@@ -657,13 +658,7 @@ class HandEyeProblem {
       return;
     }
     // Sparse: a large set (100 poses x 2 cameras x 500 corners) has 200k rows.
-    std::vector<Eigen::Triplet<double>> entries;
-    entries.reserve(crs.values.size());
-    for (int i = 0; i < crs.num_rows; ++i)
-      for (int k = crs.rows[i]; k < crs.rows[i + 1]; ++k)
-        entries.emplace_back(i, crs.cols[k], crs.values[k]);
-    Eigen::SparseMatrix<double> J(crs.num_rows, crs.num_cols);
-    J.setFromTriplets(entries.begin(), entries.end());
+    const Eigen::SparseMatrix<double> J = SparseFromCrs(crs);
     const Eigen::SparseMatrix<double> Jx = J.leftCols(num_estimated);
     const Eigen::SparseMatrix<double> Jc = J.rightCols(num_considered);
     const Eigen::MatrixXd A = Eigen::MatrixXd(Jx.transpose() * Jx);

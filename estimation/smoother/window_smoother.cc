@@ -13,6 +13,7 @@
 #include <stdexcept>
 
 #include "estimation/filter/chi_square.h"
+#include "estimation/models/sparse_jacobian.h"
 #include "estimation/smoother/selected_inversion.h"
 
 namespace dualspec::smoother {
@@ -42,13 +43,7 @@ void Evaluate(ceres::Problem* problem, const std::vector<ceres::ResidualBlockId>
         "window smoother: the residuals folded into the marginal prior could not be evaluated "
         "(a non-finite state); check the dataset's IMU and VO rows, or use --mode batch");
   }
-  std::vector<Eigen::Triplet<double>> entries;
-  entries.reserve(crs.values.size());
-  for (int i = 0; i < crs.num_rows; ++i)
-    for (int k = crs.rows[i]; k < crs.rows[i + 1]; ++k)
-      entries.emplace_back(i, crs.cols[k], crs.values[k]);
-  J->resize(crs.num_rows, crs.num_cols);
-  J->setFromTriplets(entries.begin(), entries.end());
+  *J = SparseFromCrs(crs);
   *r = Eigen::Map<const Eigen::VectorXd>(res.data(), static_cast<Eigen::Index>(res.size()));
 }
 
