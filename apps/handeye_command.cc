@@ -32,6 +32,9 @@ DEFINE_bool(handeye_refine_extrinsic, false, "refine T_C1_C0 as well (else held)
 DEFINE_bool(handeye_consider_calibration, true,
             "add the camchain's intrinsics and T_C1_C0 uncertainty (its *_covariance keys, as "
             "calibrate writes them) to the reported sigmas");
+DEFINE_double(handeye_max_rms_px, 5.0,
+              "refuse a solution whose median view has a larger residual RMS (px) and say which "
+              "reading of the input fits; 0 = write it anyway");
 DEFINE_double(handeye_min_pair_rotation_deg, 5.0,
               "motion pairs that rotate the flange less than this are dropped");
 // Shared with other commands, which define them (one definition per binary).
@@ -63,6 +66,7 @@ int Run() {
   if (!(FLAGS_robust_loss_px > 0)) return UsageError("--robust_loss_px must be positive");
   if (!(FLAGS_handeye_robot_sigma_deg > 0) || !(FLAGS_handeye_robot_sigma_mm > 0))
     return UsageError("--handeye_robot_sigma_deg and --handeye_robot_sigma_mm must be positive");
+  if (!(FLAGS_handeye_max_rms_px >= 0)) return UsageError("--handeye_max_rms_px must be >= 0");
   if (!(FLAGS_handeye_min_pair_rotation_deg >= 0))
     return UsageError("--handeye_min_pair_rotation_deg must be >= 0");
   options.robot_rotation_sigma_deg = FLAGS_handeye_robot_sigma_deg;
@@ -72,6 +76,7 @@ int Run() {
   options.consider_calibration_uncertainty = FLAGS_handeye_consider_calibration;
   options.robust_loss_px = FLAGS_robust_loss_px;
   options.pairs.min_pair_rotation_deg = FLAGS_handeye_min_pair_rotation_deg;
+  options.max_median_view_rms_px = FLAGS_handeye_max_rms_px;
   const int threads = FLAGS_threads > 0
                           ? FLAGS_threads
                           : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
@@ -161,7 +166,7 @@ DUALSPEC_REGISTER_COMMAND(
     "dualspec handeye --set SET --camchain FILE --out OUT [--setup eye_in_hand|eye_to_hand]\n"
     "    [--handeye_robot_sigma_deg 0.02] [--handeye_robot_sigma_mm 0.1] [--handeye_thermal]\n"
     "    [--handeye_refine_extrinsic] [--handeye_consider_calibration] [--robust_loss huber]\n"
-    "    [--board board.yaml]\n\n"
+    "    [--handeye_max_rms_px 5] [--board board.yaml]\n\n"
     "Detects the board in SET/visible (and SET/thermal), pairs each image with its robot pose\n"
     "(SET/robot_poses.csv: T_B_E per stem), initialises with closed-form AX=XB (Park-Martin)\n"
     "and AX=ZB (Shah), then refines T_E_C0 and T_B_K (eye-to-hand: T_B_C0 and T_E_K) over the\n"
@@ -171,8 +176,8 @@ DUALSPEC_REGISTER_COMMAND(
     "camchain's own uncertainty where it gives one (calibrate writes it). docs/handeye.md.",
     {"set", "camchain", "out", "setup", "board", "handeye_robot_sigma_deg",
      "handeye_consider_calibration", "handeye_robot_sigma_mm", "handeye_thermal",
-     "handeye_refine_extrinsic", "handeye_min_pair_rotation_deg", "robust_loss", "robust_loss_px",
-     "threads"},
+     "handeye_refine_extrinsic", "handeye_min_pair_rotation_deg", "handeye_max_rms_px",
+     "robust_loss", "robust_loss_px", "threads"},
     [] { return Run(); });
 
 }  // namespace dualspec::app

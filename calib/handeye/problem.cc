@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <memory>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
@@ -20,6 +21,7 @@
 #include <sstream>
 
 #include "calib/dualspec/residuals.h"
+#include "calib/handeye/fit_check.h"
 #include "calib/handeye/residuals.h"
 #include "calib/handeye/turned_views.h"
 #include "estimation/io/error.h"
@@ -138,11 +140,19 @@ class HandEyeProblem {
     Prepare();
     Initialize();
     SolveWithNoiseEstimation();
+    CheckFit();
     ComputeCovariance();
     FillResult();
     result_.solve_seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     return std::move(result_);
+  }
+
+  double QuickFitMedianViewRms() {
+    Prepare();
+    Initialize();
+    SolveOnce();
+    return MedianViewRms();
   }
 
   std::map<std::string, SE3d> BoardPoses() const {
@@ -532,6 +542,10 @@ class HandEyeProblem {
   void SolveWithNoiseEstimation() {
     for (int round = 0; round < std::max(1, options_.max_noise_rounds); ++round) {
       SolveOnce();
+      // Re-weighting cannot bring a misfit by several times the limit back (CheckFit).
+      if (round == 0 && MedianViewRms() > 4 * options_.max_median_view_rms_px &&
+          options_.max_median_view_rms_px > 0)
+        break;
       if (!options_.estimate_noise) break;
       std::array<double, kNumCameras> sum = {0.0, 0.0};
       std::array<int, kNumCameras> count = {0, 0};
@@ -556,6 +570,34 @@ class HandEyeProblem {
       }
       if (!changed) break;
     }
+  }
+
+  /// Median over the views in the problem of their residual RMS (px).
+  double MedianViewRms() const {
+    std::vector<double> rms;
+    for (const ViewState& view : views_) {
+      if (view.camera == 1 && !thermal_in_problem_) continue;
+      double sum = 0.0;
+      int n = 0;
+      for (const Eigen::Vector2d& e : ViewResiduals(view)) {
+        if (!e.allFinite()) continue;
+        sum += e.squaredNorm();
+        ++n;
+      }
+      if (n > 0) rms.push_back(std::sqrt(sum / n));
+    }
+    if (rms.empty()) return std::numeric_limits<double>::infinity();
+    std::nth_element(rms.begin(), rms.begin() + rms.size() / 2, rms.end());
+    return rms[rms.size() / 2];
+  }
+
+  /// The median view rather than the RMS: a few bad poses are the robust loss's and the
+  /// per-pose report's business; a misfit of most views is a misread input.
+  void CheckFit() const {
+    const double limit = options_.max_median_view_rms_px;
+    if (!(limit > 0)) return;
+    const double median = MedianViewRms();
+    if (median > limit) throw HandEyeFitError(ExplainHandEyeMisfit(input_, options_, median));
   }
 
   void ComputeCovariance() {
@@ -927,6 +969,10 @@ std::vector<HandEyeView> ViewsFromDetections(const std::vector<BoardObservation>
 
 HandEyeResult SolveHandEye(const HandEyeInput& input, const HandEyeOptions& options) {
   return HandEyeProblem(input, options).Run();
+}
+
+double HandEyeMedianViewRms(const HandEyeInput& input, const HandEyeOptions& options) {
+  return HandEyeProblem(input, options).QuickFitMedianViewRms();
 }
 
 std::map<std::string, SE3d> EstimateBoardPoses(const HandEyeInput& input,

@@ -115,6 +115,17 @@ struct HandEyeOptions {
   int max_iterations = 100;
   int num_threads = 1;
   bool verbose = false;
+  /// A solution whose median view has a larger residual RMS (px) does not fit its input: it is
+  /// refused with HandEyeFitError, which names the misreading of the input that fits when one
+  /// does (fit_check.h). Real sets fit to 0.1-0.5 px. 0: not checked.
+  double max_median_view_rms_px = 5.0;
+};
+
+/// The solution does not fit the images (HandEyeOptions::max_median_view_rms_px); what() says
+/// why and what to change.
+class HandEyeFitError : public HandEyeInputError {
+ public:
+  using HandEyeInputError::HandEyeInputError;
 };
 
 /// What happened to one image.
@@ -201,8 +212,14 @@ struct HandEyeResult {
 
 /// Solves the hand-eye problem. Throws HandEyeInputError (nothing solved) for an invalid rig,
 /// views that match no robot pose, fewer than 3 usable poses, degenerate motion (which motion to
-/// add), or a solution whose covariance is singular.
+/// add), or a solution whose covariance is singular; HandEyeFitError for a solution that does
+/// not fit the images.
 HandEyeResult SolveHandEye(const HandEyeInput& input, const HandEyeOptions& options);
+
+/// The median over the used views of their residual RMS (px) after the closed form and one
+/// solve (no noise estimation, no covariance, no fit check): how well an input can fit at all.
+/// Throws HandEyeInputError as SolveHandEye.
+double HandEyeMedianViewRms(const HandEyeInput& input, const HandEyeOptions& options);
 
 /// The closed-form hand-eye step alone from board poses: PnP of every usable view (camera 0, or
 /// camera 1 through T_C1_C0), then per stem T_C0_K. For tests and comparisons.

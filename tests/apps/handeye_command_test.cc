@@ -1,6 +1,7 @@
 // `dualspec simulate-handeye` + `dualspec handeye` end to end: a rendered eye-in-hand set with a
 // thermal camera gives handeye.yaml close to the truth and the per-pose report; bad input and
-// degenerate motion exit 2 and write nothing; a wrong command line exits 64.
+// degenerate motion and robot poses in millimetres exit 2 and write nothing; a wrong command line
+// exits 64.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -127,6 +128,20 @@ TEST(HandEyeCommand, BadInputWritesNothing) {
   EXPECT_EQ(run.exit_code, 2) << run.output;
   EXPECT_NE(run.output.find("robot_poses.csv:2"), std::string::npos) << run.output;
   EXPECT_FALSE(fs::exists(dir / "OUT4"));
+
+  // Translations in millimetres: refused, with the mistake named.
+  std::vector<io::RobotPose> in_mm = poses;
+  for (io::RobotPose& pose : in_mm)
+    pose.T_B_E = SE3d(pose.T_B_E.rotation(), Eigen::Vector3d(pose.T_B_E.translation() * 1e3));
+  io::WriteRobotPoses(set / "robot_poses.csv", in_mm);
+  run = RunTool(HandEyeArgs(set, dir / "OUT5"), dir / "run5.log");
+  EXPECT_EQ(run.exit_code, 2) << run.output;
+  EXPECT_NE(run.output.find("translations in millimetres"), std::string::npos) << run.output;
+  EXPECT_FALSE(fs::exists(dir / "OUT5"));
+  // ... unless asked to write it anyway.
+  run = RunTool(HandEyeArgs(set, dir / "OUT6") + " --handeye_max_rms_px=0", dir / "run6.log");
+  EXPECT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_TRUE(fs::exists(dir / "OUT6" / "handeye.yaml"));
 }
 
 TEST(HandEyeCommand, CamchainCovarianceWidensTheSigmas) {

@@ -1,0 +1,113 @@
+// A hand-eye input prepared the wrong way (the other setup or inverted poses, millimetres,
+// quaternions as x, y, z, w, and their combinations) is refused with a message naming the
+// mistake; a set with a few bad poses is not; a shuffled set is refused without a false
+// diagnosis.
+#include "calib/handeye/fit_check.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <random>
+#include <string>
+
+#include "calib/handeye/problem.h"
+#include "calib/handeye/simulation.h"
+
+namespace dualspec::calib {
+namespace {
+
+HandEyeInput GoodInput(HandEyeSetup setup, int thermal_width) {
+  const HandEyeSimulation sim = DefaultHandEyeSimulation(setup, 10, 7, thermal_width);
+  std::mt19937_64 rng(3);
+  return SyntheticHandEyeInput(sim, SampleHandEyePoses(sim), 0.2, &rng);
+}
+
+/// The input as a user who made the reading's mistakes would hand it over (written here from
+/// the file's side, independently of ReinterpretHandEyeInput).
+HandEyeInput MakeMistakes(const HandEyeInput& good, const HandEyeReading& mistakes) {
+  HandEyeInput bad = good;
+  for (io::RobotPose& pose : bad.robot_poses) {
+    SE3d T = pose.T_B_E;
+    if (mistakes.other_setup) T = T.inverse();  // the file holds T_E_B
+    Eigen::Vector3d p = T.translation();
+    if (mistakes.millimetres) p *= 1000.0;
+    Eigen::Quaterniond q = T.rotation();
+    // Columns written x, y, z, w under the header q_w, q_x, q_y, q_z.
+    if (mistakes.xyzw) q = Eigen::Quaterniond(q.x(), q.y(), q.z(), q.w());
+    pose.T_B_E = SE3d(q, p);
+  }
+  return bad;
+}
+
+std::string FitErrorOf(const HandEyeInput& input, const HandEyeOptions& options = {}) {
+  try {
+    SolveHandEye(input, options);
+  } catch (const HandEyeFitError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(HandEyeFitCheck, ReinterpretingUndoesEachMistake) {
+  const HandEyeInput good = GoodInput(HandEyeSetup::kEyeInHand, 0);
+  for (const HandEyeReading& reading : AlternativeHandEyeReadings()) {
+    const HandEyeInput back = ReinterpretHandEyeInput(MakeMistakes(good, reading), reading);
+    for (size_t k = 0; k < good.robot_poses.size(); ++k) {
+      const SE3d& a = good.robot_poses[k].T_B_E;
+      SE3d b = back.robot_poses[k].T_B_E;
+      // The other setup is read as the inverse poses under the swapped setup.
+      if (reading.other_setup) {
+        EXPECT_NE(back.setup, good.setup);
+        b = b.inverse();
+      }
+      EXPECT_LT((a.translation() - b.translation()).norm(), 1e-12);
+      EXPECT_GT(std::abs(a.rotation().dot(b.rotation())), 1.0 - 1e-12);
+    }
+  }
+}
+
+TEST(HandEyeFitCheck, EachMistakeIsNamed) {
+  for (const HandEyeSetup setup : {HandEyeSetup::kEyeInHand, HandEyeSetup::kEyeToHand}) {
+    const HandEyeInput good = GoodInput(setup, 160);
+    EXPECT_EQ(FitErrorOf(good), "");
+    for (const HandEyeReading& mistakes : AlternativeHandEyeReadings()) {
+      SCOPED_TRACE(mistakes.Describe(setup));
+      const std::string message = FitErrorOf(MakeMistakes(good, mistakes));
+      EXPECT_NE(message.find("does not fit the images"), std::string::npos) << message;
+      // The whole of the right diagnosis (so no other combination) is named.
+      EXPECT_NE(message.find("It fits ("), std::string::npos) << message;
+      EXPECT_NE(message.find(mistakes.Describe(setup) + "."), std::string::npos) << message;
+    }
+  }
+}
+
+TEST(HandEyeFitCheck, TwoBadPosesDoNotTripTheCheck) {
+  HandEyeInput input = GoodInput(HandEyeSetup::kEyeInHand, 0);
+  std::swap(input.robot_poses[2].T_B_E, input.robot_poses[7].T_B_E);
+  EXPECT_EQ(FitErrorOf(input), "");
+}
+
+TEST(HandEyeFitCheck, ShuffledPosesAreRefusedWithoutAFalseDiagnosis) {
+  HandEyeInput input = GoodInput(HandEyeSetup::kEyeInHand, 0);
+  std::vector<SE3d> poses;
+  for (const io::RobotPose& p : input.robot_poses) poses.push_back(p.T_B_E);
+  std::rotate(poses.begin(), poses.begin() + 3, poses.end());
+  for (size_t k = 0; k < poses.size(); ++k) input.robot_poses[k].T_B_E = poses[k];
+  const std::string message = FitErrorOf(input);
+  EXPECT_NE(message.find("No usual misreading fits"), std::string::npos) << message;
+  EXPECT_NE(message.find("stem matches its row"), std::string::npos) << message;
+}
+
+TEST(HandEyeFitCheck, ZeroLimitWritesTheSolutionAnyway) {
+  const HandEyeInput bad =
+      MakeMistakes(GoodInput(HandEyeSetup::kEyeInHand, 0), {false, true, false});
+  HandEyeOptions options;
+  options.max_median_view_rms_px = 0.0;
+  EXPECT_NO_THROW({
+    const HandEyeResult result = SolveHandEye(bad, options);
+    EXPECT_GT(result.rms_px[0], 5.0);
+  });
+}
+
+}  // namespace
+}  // namespace dualspec::calib
