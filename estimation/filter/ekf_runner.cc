@@ -513,7 +513,9 @@ void StreamingEkf::Finish() {
 
 EkfRunResult RunEkf(const io::AslDataset& dataset, const EkfRunOptions& options) {
   if (dataset.imu.empty())
-    throw EkfInputError("imu0/data.csv has no rows: the filter needs the IMU as its control input");
+    throw EkfInputError(
+        "no IMU samples (imu0/data.csv is empty or missing): the filter needs the IMU as its "
+        "control input");
   if (options.init == InitMode::kVo && dataset.vo[0].empty() && dataset.vo[1].empty())
     throw EkfInputError(
         "both VO streams (vo0, vo1) are empty: there is no VO row to initialise the filter from "

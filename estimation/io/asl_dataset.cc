@@ -45,6 +45,17 @@ CsvReader OpenTable(const std::filesystem::path& file, const char* header) {
   return CsvReader(file, ColumnNames(header), std::string("'") + (header + 1) + "'");
 }
 
+/// A unit or typing error (1e300 would overflow the estimators' arithmetic): the row is refused.
+void RefuseBeyond(const CsvRow& row, size_t first_column, const Eigen::Vector3d& v, double limit,
+                  const std::string& unit, const std::string& beyond, const std::string& symbol) {
+  for (int k = 0; k < 3; ++k) {
+    if (std::abs(v[k]) <= limit) continue;
+    row.Fail(row.DescribeColumn(first_column + k) + ": " + FormatDouble(v[k]) + " " + unit +
+                 " is beyond " + beyond + " (" + symbol + " <= " + FormatDouble(limit) + ")",
+             "remove or fix the row");
+  }
+}
+
 std::filesystem::path StreamFile(const std::filesystem::path& dir, const std::string& stream) {
   return dir / stream / "data.csv";
 }
@@ -273,18 +284,9 @@ std::vector<ImuSample> ReadImuCsv(const std::filesystem::path& file) {
     order.Check(row, sample.t_ns);
     sample.gyro = ReadVector3(row, 1);
     sample.accel = ReadVector3(row, 4);
-    for (int k = 0; k < 3; ++k) {
-      if (std::abs(sample.gyro[k]) > kMaxImuRate)
-        row.Fail(row.DescribeColumn(1 + k) + ": " + FormatDouble(sample.gyro[k]) +
-                     " rad/s is beyond any gyroscope's range (|w| <= " + FormatDouble(kMaxImuRate) +
-                     ")",
-                 "remove or fix the row");
-      if (std::abs(sample.accel[k]) > kMaxImuSpecificForce)
-        row.Fail(row.DescribeColumn(4 + k) + ": " + FormatDouble(sample.accel[k]) +
-                     " m/s^2 is beyond any accelerometer's range (|a| <= " +
-                     FormatDouble(kMaxImuSpecificForce) + ")",
-                 "remove or fix the row");
-    }
+    RefuseBeyond(row, 1, sample.gyro, kMaxImuRate, "rad/s", "any gyroscope's range", "|w|");
+    RefuseBeyond(row, 4, sample.accel, kMaxImuSpecificForce, "m/s^2", "any accelerometer's range",
+                 "|a|");
     imu.push_back(sample);
   }
   return imu;
@@ -304,6 +306,7 @@ std::vector<VoMeasurement> ReadVoCsv(const std::filesystem::path& file, int came
     m.t_ns = row.Int64(0);
     order.Check(row, m.t_ns);
     const Eigen::Vector3d p = ReadVector3(row, 1);
+    RefuseBeyond(row, 1, p, kMaxPosition, "m", "any relative navigation", "|p|");
     m.T_T_C = SE3d(ReadQuaternionWxyz(row, 4), p);
     m.camera = camera;
     vo.push_back(m);
@@ -325,10 +328,15 @@ std::vector<GroundTruthState> ReadGroundTruthCsv(const std::filesystem::path& fi
     s.t_ns = row.Int64(0);
     order.Check(row, s.t_ns);
     const Eigen::Vector3d p = ReadVector3(row, 1);
+    RefuseBeyond(row, 1, p, kMaxPosition, "m", "any relative navigation", "|p|");
     s.T_T_I = SE3d(ReadQuaternionWxyz(row, 4), p);
     s.v_T_I = ReadVector3(row, 8);
+    RefuseBeyond(row, 8, s.v_T_I, kMaxVelocity, "m/s", "any relative navigation", "|v|");
     s.b_g = ReadVector3(row, 11);
+    RefuseBeyond(row, 11, s.b_g, kMaxImuRate, "rad/s", "any gyroscope's range", "|b_g|");
     s.b_a = ReadVector3(row, 14);
+    RefuseBeyond(row, 14, s.b_a, kMaxImuSpecificForce, "m/s^2", "any accelerometer's range",
+                 "|b_a|");
     states.push_back(s);
   }
   return states;
@@ -389,16 +397,24 @@ AslDataset ReadAslDataset(const std::filesystem::path& dir) {
   AslDataset dataset;
   dataset.sensors = ReadSensorsConfig(dir / "sensors.yaml");
 
-  // imu0 is what makes the folder a dataset; a missing file is more likely a wrong path than a
-  // powered-down IMU, so it is an error (an empty file with only the header is accepted).
+  // Any stream may be missing (spec: a powered-down sensor), imu0 too; but a folder with
+  // sensors.yaml and no stream at all is more likely a wrong path than a dataset.
   const std::filesystem::path imu_file = StreamFile(dir, "imu0");
-  if (!std::filesystem::exists(imu_file, ec)) {
-    throw InputError(imu_file, 0, "IMU stream not found",
-                     std::string("an ASL dataset needs imu0/data.csv with the header ") +
-                         kImuHeader + "; check that the path is the dataset's top folder");
+  if (std::filesystem::exists(imu_file, ec)) {
+    dataset.imu = ReadImuCsv(imu_file);
+    if (dataset.imu.empty()) LOG(WARNING) << imu_file.string() << ": no IMU rows";
+  } else {
+    bool any_stream = false;
+    for (int c = 0; c < kDatasetCameras; ++c)
+      any_stream = any_stream || std::filesystem::exists(StreamFile(dir, VoKey(c)), ec) ||
+                   std::filesystem::exists(StreamFile(dir, CameraKey(c)), ec);
+    if (!any_stream) {
+      throw InputError(imu_file, 0, "no stream found (neither imu0 nor vo0, vo1, cam0, cam1)",
+                       std::string("an ASL dataset has imu0/data.csv with the header ") +
+                           kImuHeader + "; check that the path is the dataset's top folder");
+    }
+    LOG(WARNING) << imu_file.string() << " not present: no IMU (estimate needs one)";
   }
-  dataset.imu = ReadImuCsv(imu_file);
-  if (dataset.imu.empty()) LOG(WARNING) << imu_file.string() << ": no IMU rows";
 
   for (int c = 0; c < kDatasetCameras; ++c) {
     const std::filesystem::path vo_file = StreamFile(dir, VoKey(c));

@@ -33,6 +33,9 @@ inline constexpr double kMaxImuRateHz = 1e5;
 inline constexpr double kMaxImuRate = 100.0;            ///< rad/s per axis
 inline constexpr double kMaxImuSpecificForce = 2000.0;  ///< m/s^2 per axis (~200 g)
 inline constexpr double kMaxGravity = 100.0;            ///< m/s^2
+/// Positions (VO, ground truth) per axis, m: any relative navigation, with room (1e5 km).
+inline constexpr double kMaxPosition = 1e8;
+inline constexpr double kMaxVelocity = 1e5;  ///< ground-truth velocity per axis, m/s
 
 /// One VO output: the pose of camera C in the target frame, T_T_C, measured at t_ns.
 struct VoMeasurement {

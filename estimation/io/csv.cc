@@ -1,5 +1,6 @@
 #include "estimation/io/csv.h"
 
+#include <cctype>
 #include <cmath>
 
 #include "estimation/io/atomic_file.h"
@@ -15,6 +16,40 @@ std::string_view Trim(std::string_view s) {
   while (!s.empty() && IsBlank(s.front())) s.remove_prefix(1);
   while (!s.empty() && IsBlank(s.back())) s.remove_suffix(1);
   return s;
+}
+
+std::vector<std::string_view> SplitFields(std::string_view text, CsvSeparator separator) {
+  std::vector<std::string_view> fields;
+  text = Trim(text);
+  if (separator == CsvSeparator::kComma) {
+    size_t begin = 0;
+    while (true) {
+      const size_t comma = text.find(',', begin);
+      fields.push_back(Trim(text.substr(begin, comma - begin)));
+      if (comma == std::string_view::npos) break;
+      begin = comma + 1;
+    }
+  } else {
+    size_t i = 0;
+    while (i < text.size()) {
+      while (i < text.size() && IsBlank(text[i])) ++i;
+      const size_t begin = i;
+      while (i < text.size() && !IsBlank(text[i])) ++i;
+      if (i > begin) fields.push_back(text.substr(begin, i - begin));
+    }
+  }
+  return fields;
+}
+
+/// The axis a column name declares, or 0: "q_TC_w" and "p_RS_R_x [m]" (EuRoC), "qw" and "tx"
+/// (TUM), a bare "x".
+char DeclaredAxis(std::string_view name) {
+  name = Trim(name.substr(0, name.find('[')));
+  if (name.empty()) return 0;
+  const char last = static_cast<char>(std::tolower(static_cast<unsigned char>(name.back())));
+  if (last != 'w' && last != 'x' && last != 'y' && last != 'z') return 0;
+  if (name.size() == 1 || name.size() == 2 || name[name.size() - 2] == '_') return last;
+  return 0;
 }
 
 }  // namespace
@@ -102,14 +137,23 @@ bool CsvReader::Next() {
     // A UTF-8 byte order mark (spreadsheet exports) is not part of the first field.
     if (line_ == 1 && row_.text_.rfind("\xEF\xBB\xBF", 0) == 0) row_.text_.erase(0, 3);
     const std::string_view content = Trim(row_.text_);
-    if (content.empty() || content.front() == '#') continue;
+    if (content.empty()) continue;
+    if (content.front() == '#') {
+      if (!header_checked_) {
+        header_ = std::string(content.substr(1));
+        header_line_ = line_;
+      }
+      continue;
+    }
+    if (!header_checked_) CheckHeader();
     row_.line_ = line_;
-    Split();
-    if (row_.fields_.size() != column_names_.size()) {
+    row_.fields_ = SplitFields(row_.text_, separator_);
+    // Extra columns may be added (spec): they are ignored.
+    if (row_.fields_.size() < column_names_.size()) {
       row_.Fail("expected " + std::to_string(column_names_.size()) + " fields, found " +
                     std::to_string(row_.fields_.size()),
                 "every data row must follow the layout " + layout_ +
-                    " (header and comment lines start with '#')");
+                    " (extra columns may follow; header and comment lines start with '#')");
     }
     return true;
   }
@@ -117,25 +161,21 @@ bool CsvReader::Next() {
   return false;
 }
 
-void CsvReader::Split() {
-  row_.fields_.clear();
-  const std::string_view text = Trim(row_.text_);
-  if (separator_ == CsvSeparator::kComma) {
-    size_t begin = 0;
-    while (true) {
-      const size_t comma = text.find(',', begin);
-      row_.fields_.push_back(Trim(text.substr(begin, comma - begin)));
-      if (comma == std::string_view::npos) break;
-      begin = comma + 1;
-    }
-  } else {
-    size_t i = 0;
-    while (i < text.size()) {
-      while (i < text.size() && IsBlank(text[i])) ++i;
-      const size_t begin = i;
-      while (i < text.size() && !IsBlank(text[i])) ++i;
-      if (i > begin) row_.fields_.push_back(text.substr(begin, i - begin));
-    }
+void CsvReader::CheckHeader() {
+  header_checked_ = true;
+  // Columns are read by position; a header that names another axis where the layout has one
+  // (a quaternion as x, y, z, w, a column inserted before the pose) would be misread silently.
+  const std::vector<std::string_view> declared = SplitFields(header_, separator_);
+  for (size_t k = 0; k < declared.size() && k < column_names_.size(); ++k) {
+    const char have = DeclaredAxis(declared[k]);
+    const char want = DeclaredAxis(column_names_[k]);
+    if (have == 0 || want == 0 || have == want) continue;
+    throw InputError(file_, header_line_,
+                     "the header names column " + std::to_string(k + 1) + " '" +
+                         std::string(declared[k]) + "' where the layout has '" + column_names_[k] +
+                         "'",
+                     "columns are read by position in the layout " + layout_ +
+                         ": reorder them (e.g. a quaternion stored x, y, z, w), or fix the header");
   }
 }
 

@@ -1,9 +1,11 @@
 // Strict line-oriented tables (EuRoC CSV, TUM whitespace files) with file:line error reporting.
 //
 // Reading: lines whose first non-blank character is '#' are comments or headers, blank lines are
-// skipped, every other line must have exactly the expected number of fields, and every number is
-// parsed strictly (no trailing characters, no empty fields, no NaN/inf). Writing: rows are
-// formatted in memory and put in place atomically, so a failure leaves no partial file.
+// skipped, every other line must have at least the expected number of fields (extra columns are
+// ignored, as the spec allows), the header must not name another axis where the layout has one,
+// and every number is parsed strictly (no trailing characters, no empty fields, no NaN/inf).
+// Writing: rows are formatted in memory and put in place atomically, so a failure leaves no partial
+// file.
 #pragma once
 
 #include <cstdint>
@@ -64,14 +66,15 @@ class CsvReader {
   CsvReader(const CsvReader&) = delete;
   CsvReader& operator=(const CsvReader&) = delete;
 
-  /// Advances to the next data row; false at the end of the file. InputError on a wrong number
-  /// of fields or a read error.
+  /// Advances to the next data row; false at the end of the file. InputError on too few fields,
+  /// a header (the last '#' line before the first row) that names column k with another axis
+  /// (x, y, z, w) than the layout's column k, or a read error.
   bool Next();
   const CsvRow& row() const { return row_; }
   const std::filesystem::path& file() const { return file_; }
 
  private:
-  void Split();
+  void CheckHeader();
 
   std::filesystem::path file_;
   std::vector<std::string> column_names_;
@@ -79,6 +82,9 @@ class CsvReader {
   CsvSeparator separator_;
   std::ifstream in_;
   int line_ = 0;
+  std::string header_;  // the last '#' line before the first data row, without the '#'
+  int header_line_ = 0;
+  bool header_checked_ = false;
   CsvRow row_;
 };
 

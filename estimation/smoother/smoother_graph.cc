@@ -69,7 +69,9 @@ std::string SmootherOptions::Validate() const {
 }
 
 void CheckSmootherInput(const io::AslDataset& dataset, const filter::EkfRunResult& ekf) {
-  if (dataset.imu.empty()) throw filter::EkfInputError("imu0/data.csv has no rows");
+  if (dataset.imu.empty())
+    throw filter::EkfInputError(
+        "no IMU samples (imu0/data.csv is empty or missing): the smoothers need the IMU");
   if (ekf.states.empty())
     throw filter::EkfInputError("the EKF produced no state to initialise the smoother from");
   for (const ImuNoiseParams::NamedFigure& figure : dataset.sensors.imu.Figures()) {

@@ -240,6 +240,31 @@ TEST(AslDataset, HandWrittenFilesFollowTheSpecQuaternionOrder) {
   EXPECT_FALSE(d.images[0].size());
 }
 
+TEST(AslDataset, ExtraColumnsAndEurocsOwnHeadersAreAccepted) {
+  // The spec: "Extra keys and columns may be added"; EuRoC's ground truth has its own names.
+  const auto dir = dualspec::testing::ScratchDir("asl");
+  WriteText(dir / "sensors.yaml", kSensorsYaml);
+  WriteText(dir / "imu0" / "data.csv",
+            std::string(kImuHeader) + ",temperature [C]\n1000,0.1,0.2,0.3,0,0,9.81,21.5\n");
+  WriteText(dir / "vo0" / "data.csv",
+            std::string(kVoHeader) + ",inliers,score\n1000,1,2,3,0,1,0,0,153,0.9\n");
+  WriteText(dir / "state_groundtruth_estimate0" / "data.csv",
+            "#timestamp, p_RS_R_x [m], p_RS_R_y [m], p_RS_R_z [m], q_RS_w [], q_RS_x [], "
+            "q_RS_y [], q_RS_z [], v_RS_R_x [m s^-1], v_RS_R_y [m s^-1], v_RS_R_z [m s^-1], "
+            "b_w_RS_S_x [rad s^-1], b_w_RS_S_y [rad s^-1], b_w_RS_S_z [rad s^-1], "
+            "b_a_RS_S_x [m s^-2], b_a_RS_S_y [m s^-2], b_a_RS_S_z [m s^-2]\n"
+            "1000,1,2,3,1,0,0,0,4,5,6,7,8,9,10,11,12\n");
+  const AslDataset d = ReadAslDataset(dir);
+  ASSERT_EQ(d.imu.size(), 1u);
+  EXPECT_EQ(d.imu[0].accel, Eigen::Vector3d(0, 0, 9.81));
+  ASSERT_EQ(d.vo[0].size(), 1u);
+  EXPECT_EQ(d.vo[0][0].T_T_C.translation(), Eigen::Vector3d(1, 2, 3));
+  EXPECT_TRUE((d.vo[0][0].T_T_C.rotation() * Eigen::Vector3d::UnitY())
+                  .isApprox(-Eigen::Vector3d::UnitY(), 1e-12));  // w,x,y,z = 0,1,0,0
+  ASSERT_TRUE(d.ground_truth.has_value());
+  EXPECT_EQ(d.ground_truth->front().b_a, Eigen::Vector3d(10, 11, 12));
+}
+
 TEST(AslDataset, BlindedAndPoweredDownStreams) {
   const auto dir = dualspec::testing::ScratchDir("asl");
   WriteText(dir / "sensors.yaml", kSensorsYaml);
@@ -293,6 +318,11 @@ TEST(AslDataset, MalformedStreamsNameFileAndLine) {
        ":2: column 3 (w_RS_S_y): 1e+300 rad/s is beyond any gyroscope's range (|w| <= 100)"},
       {"accel beyond any range", "imu0/data.csv", imu + "1000,0,0,0,0,0,1e8\n",
        ":2: column 7 (a_RS_S_z [m s^-2]): 1e+08 m/s^2 is beyond any accelerometer's range"},
+      {"vo position beyond any range", "vo0/data.csv", vo + "1000,0,0,1e300,1,0,0,0\n",
+       ":2: column 4 (p_TC_z [m]): 1e+300 m is beyond any relative navigation (|p| <= 1e+08)"},
+      {"ground truth velocity beyond any range", "state_groundtruth_estimate0/data.csv",
+       std::string(kGroundTruthHeader) + "\n1000,0,0,0,1,0,0,0,0,-1e9,0,0,0,0,0,0,0\n",
+       ":2: column 10 (v_y): -1e+09 m/s is beyond any relative navigation (|v| <= 1e+05)"},
       {"float timestamp", "imu0/data.csv", imu + "1000.5,0,0,0,0,0,9.8\n",
        ":2: column 1 (timestamp [ns]): '1000.5' is not an integer"},
       {"trailing garbage", "vo0/data.csv", vo + "1000,0,0,0.5m,1,0,0,0\n",
@@ -304,6 +334,13 @@ TEST(AslDataset, MalformedStreamsNameFileAndLine) {
       {"ground truth columns", "state_groundtruth_estimate0/data.csv",
        std::string(kGroundTruthHeader) + "\n1000,0,0,0,1,0,0,0,0,0,0,0,0,0,0,0\n",
        ":2: expected 17 fields, found 16"},
+      {"vo header in x,y,z,w order", "vo0/data.csv",
+       "#timestamp [ns],p_x,p_y,p_z,q_x,q_y,q_z,q_w\n1000,0,0,0,0,0,0,1\n",
+       ":1: the header names column 5 'q_x' where the layout has 'q_TC_w'"},
+      {"column inserted before the pose", "vo0/data.csv",
+       "#timestamp [ns],frame,p_TC_x,p_TC_y,p_TC_z,q_TC_w,q_TC_x,q_TC_y,q_TC_z\n"
+       "1000,7,0,0,0,1,0,0,0\n",
+       ":1: the header names column 3 'p_TC_x' where the layout has 'p_TC_y'"},
       {"missing image", "cam0/data.csv", std::string(kImageHeader) + "\n1000,1000.png\n",
        ":2: image "},
       {"image outside data/", "cam1/data.csv", std::string(kImageHeader) + "\n1000,../x.png\n",
@@ -380,8 +417,12 @@ TEST(AslDataset, MissingPiecesAreReported) {
                   (dir / "sensors.yaml").string() + ": file not found");
   WriteText(dir / "sensors.yaml", kSensorsYaml);
   const std::string msg = ErrorMessage([&] { ReadAslDataset(dir); });
-  EXPECT_CONTAINS(msg, (dir / "imu0" / "data.csv").string() + ": IMU stream not found");
+  EXPECT_CONTAINS(msg, (dir / "imu0" / "data.csv").string() + ": no stream found");
   EXPECT_CONTAINS(msg, kImuHeader);
+  // A powered-down IMU (spec: any stream may be missing) beside a VO stream is a dataset.
+  WriteText(dir / "vo0" / "data.csv", std::string(kVoHeader) + "\n1,0,0,0,1,0,0,0\n");
+  EXPECT_TRUE(ReadAslDataset(dir).imu.empty());
+  std::filesystem::remove_all(dir / "vo0");
 
   // VO rows need the camera's extrinsics and noise.
   WriteText(dir / "imu0" / "data.csv", std::string(kImuHeader) + "\n");

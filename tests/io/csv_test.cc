@@ -154,6 +154,26 @@ void ReadAll(const std::filesystem::path& file, const std::string& text) {
   }
 }
 
+TEST(CsvReader, ExtraColumnsAreIgnoredAndHeadersOfOtherToolsAccepted) {
+  const auto dir = dualspec::testing::ScratchDir("csv");
+  const auto file = dir / "extra.csv";
+  // The spec allows extra columns; headers are checked only where they name an axis.
+  WriteText(file, "# written by some tool\n#t,pos_x [m],Y,extra_w\n1,2,3,4,5\n2,3,4\n");
+  CsvReader reader(file, {"timestamp [ns]", "x", "y"}, "'#timestamp [ns],x,y'");
+  ASSERT_TRUE(reader.Next());
+  EXPECT_EQ(reader.row().size(), 5u);
+  EXPECT_EQ(reader.row().Double(2), 3.0);
+  ASSERT_TRUE(reader.Next());
+  EXPECT_EQ(reader.row().Double(2), 4.0);
+  EXPECT_FALSE(reader.Next());
+  // A '#' line after the first row is a comment, not a header.
+  WriteText(file, "1,2,3\n#t,y,x\n2,3,4\n");
+  CsvReader later(file, {"timestamp [ns]", "x", "y"}, "'#timestamp [ns],x,y'");
+  int rows = 0;
+  while (later.Next()) ++rows;
+  EXPECT_EQ(rows, 2);
+}
+
 TEST(CsvReader, MalformedRowsNameFileLineAndColumn) {
   const auto dir = dualspec::testing::ScratchDir("csv");
   const auto file = dir / "bad.csv";
@@ -164,8 +184,9 @@ TEST(CsvReader, MalformedRowsNameFileLineAndColumn) {
   EXPECT_CONTAINS(msg, path + ":3: expected 3 fields, found 2");
   EXPECT_CONTAINS(msg, "#timestamp [ns],x,y");
 
-  msg = ErrorMessage([&] { ReadAll(file, "#h\n1,2,3,4\n"); });
-  EXPECT_CONTAINS(msg, path + ":2: expected 3 fields, found 4");
+  // A header naming another axis where the layout has one: the columns are in another order.
+  msg = ErrorMessage([&] { ReadAll(file, "#comment\n#timestamp [ns],y,x\n1,2,3\n"); });
+  EXPECT_CONTAINS(msg, path + ":2: the header names column 2 'y' where the layout has 'x'");
 
   msg = ErrorMessage([&] { ReadAll(file, "1,1.0abc,3\n"); });
   EXPECT_CONTAINS(msg, path + ":1: column 2 (x): '1.0abc' is not a number");

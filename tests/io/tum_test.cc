@@ -90,7 +90,8 @@ TEST(Tum, MalformedInputNamesFileAndLine) {
   const std::string ok = "1.0 0 0 0 0 0 0 1\n";
   const std::vector<std::pair<std::string, std::string>> cases = {
       {ok + "2.0 0 0 0 0 0 1\n", ":2: expected 8 fields, found 7"},
-      {ok + "2.0 0 0 0 0 0 0 1 5\n", ":2: expected 8 fields, found 9"},
+      {"# timestamp tx ty tz qw qx qy qz\n" + ok,
+       ":1: the header names column 5 'qw' where the layout has 'qx'"},
       {ok + "2.0 0 0 0x 0 0 0 1\n", ":2: column 4 (tz): '0x' is not a number"},
       {ok + "2.0 nan 0 0 0 0 0 1\n", ":2: column 2 (tx): 'nan' is not finite"},
       {ok + "1.0 0 0 0 0 0 0 1\n", ":2: duplicate timestamp 1000000000 (also on line 1)"},
