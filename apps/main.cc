@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cstring>
 #include <exception>
+#include <fstream>
 #include <iostream>
 #include <sstream>
 #include <string>
@@ -44,29 +45,66 @@ void PrintCommandHelp(const Command& command) {
   }
 }
 
+/// The flags of gflags' --flagfile=F[,G]: one per line, lines not starting with '-' skipped
+/// (comments, gflags' per-program file name lines). "" in `problem` unless a file is unreadable.
+std::vector<std::string> FlagFileArgs(const std::string& files, int depth, std::string* problem) {
+  std::vector<std::string> args;
+  std::stringstream list(files);
+  for (std::string file; std::getline(list, file, ',');) {
+    std::ifstream in(file);
+    if (!in) {
+      *problem = "--flagfile: cannot read '" + file + "'";
+      return {};
+    }
+    for (std::string line; std::getline(in, line);) {
+      const size_t begin = line.find_first_not_of(" \t");
+      const size_t end = line.find_last_not_of(" \t\r");
+      if (begin == std::string::npos || line[begin] != '-') continue;
+      args.push_back(line.substr(begin, end - begin + 1));
+    }
+  }
+  if (depth > 10) *problem = "--flagfile: files include each other more than 10 deep";
+  return args;
+}
+
 /// What is wrong with the flags, or "" (gflags itself would print an error and exit 1 without
-/// pointing to the help). Flags of other commands pass, as gflags accepts them; gflags' own
-/// file and environment flags are left to it.
-std::string FlagProblem(const std::vector<char*>& args) {
+/// pointing to the help), including those of --flagfile files. Flags of other commands pass, as
+/// gflags accepts them; gflags' environment flags are left to it.
+std::string FlagProblem(const std::vector<std::string>& args, int depth = 0) {
   // Names gflags is told to let pass (--undefok=a,b).
   std::vector<std::string> undefok;
-  for (size_t i = 1; i < args.size(); ++i) {
-    std::string arg = args[i];
+  for (const std::string& arg : args) {
     for (const char* prefix : {"--undefok=", "-undefok="}) {
       if (arg.rfind(prefix, 0) != 0) continue;
       std::stringstream list(arg.substr(std::strlen(prefix)));
       for (std::string name; std::getline(list, name, ',');) undefok.push_back(name);
     }
   }
-  for (size_t i = 1; i < args.size(); ++i) {
+  for (size_t i = 0; i < args.size(); ++i) {
     std::string arg = args[i];
     if (arg == "--") break;
     if (arg.size() < 2 || arg[0] != '-') continue;  // not a flag: reported after parsing
     arg.erase(0, arg[1] == '-' ? 2 : 1);
     const size_t eq = arg.find('=');
     const std::string name = arg.substr(0, eq);
-    if (name == "flagfile" || name == "fromenv" || name == "tryfromenv" || name == "undefok")
+    if (name == "fromenv" || name == "tryfromenv" || name == "undefok") continue;
+    if (name == "flagfile") {
+      std::string files;
+      if (eq != std::string::npos) {
+        files = arg.substr(eq + 1);
+      } else if (i + 1 < args.size()) {
+        files = args[++i];
+      } else {
+        return "--flagfile needs a value (string)";
+      }
+      std::string problem;
+      const std::vector<std::string> included = FlagFileArgs(files, depth, &problem);
+      if (problem.empty()) problem = FlagProblem(included, depth + 1);
+      if (!problem.empty())
+        return problem.rfind("--flagfile", 0) == 0 ? problem
+                                                   : problem + " (in --flagfile " + files + ")";
       continue;
+    }
     gflags::CommandLineFlagInfo info;
     if (!gflags::GetCommandLineFlagInfo(name.c_str(), &info)) {
       if (name.rfind("no", 0) == 0 &&
@@ -137,7 +175,9 @@ int main(int argc, char** argv) {
   // Drop the command name so gflags sees only flags; anything left over is an error.
   std::vector<char*> args{argv[0]};
   for (int i = 2; i < argc; ++i) args.push_back(argv[i]);
-  if (const std::string problem = FlagProblem(args); !problem.empty())
+  if (const std::string problem =
+          FlagProblem(std::vector<std::string>(args.begin() + 1, args.end()));
+      !problem.empty())
     return UsageError(command->name, problem);
   int flag_argc = static_cast<int>(args.size());
   char** flag_argv = args.data();

@@ -114,7 +114,8 @@ TEST(SimulateCommandTest, BadFlagsExitNonZeroAndWriteNothing) {
       {"simulate --no_such_flag=1 " + out, 64,
        "unknown flag '--no_such_flag'. See `dualspec simulate --help`"},
       {"simulate --scenario nominal --seed", 64, "--seed needs a value (uint64)"},
-      {"simulate --scenario=nominal --gravity=0,0,-1e300 " + out, 64, "--gravity must be a gravity"},
+      {"simulate --scenario=nominal --gravity=0,0,-1e300 " + out, 64,
+       "--gravity must be a gravity"},
   };
   int k = 0;
   for (const auto& c : cases) {
@@ -125,6 +126,29 @@ TEST(SimulateCommandTest, BadFlagsExitNonZeroAndWriteNothing) {
       EXPECT_NE(run.exit_code, 0) << c.args << "\n" << run.output;
     EXPECT_TRUE(Contains(run.output, c.message)) << c.args << "\n" << run.output;
     EXPECT_FALSE(fs::exists(dir / "ds")) << c.args;
+  }
+  // Flags from --flagfile are checked as those on the command line.
+  { std::ofstream(dir / "unknown.flags") << "# a comment\n--scenario=nominal\n--no_such_flag=1\n"; }
+  { std::ofstream(dir / "bad_value.flags") << "--duration=abc\n"; }
+  for (const auto& [file, message] :
+       {std::make_pair(std::string("unknown.flags"),
+                       std::string("unknown flag '--no_such_flag' (in --flagfile ")),
+        std::make_pair(std::string("bad_value.flags"),
+                       std::string("--duration: 'abc' is not a valid double")),
+        std::make_pair(std::string("missing.flags"), std::string("--flagfile: cannot read"))}) {
+    const ToolRun run = RunTool("simulate --flagfile='" + (dir / file).string() + "' " + out,
+                                dir / ("log_" + file));
+    EXPECT_EQ(run.exit_code, 64) << file << "\n" << run.output;
+    EXPECT_TRUE(Contains(run.output, message)) << file << "\n" << run.output;
+    EXPECT_FALSE(fs::exists(dir / "ds")) << file;
+  }
+  { std::ofstream(dir / "good.flags") << "--scenario=nominal\n  --duration=20\n"; }
+  {
+    const ToolRun run = RunTool(
+        "simulate --flagfile='" + (dir / "good.flags").string() + "' " + out, dir / "log_good");
+    EXPECT_EQ(run.exit_code, 0) << run.output;
+    EXPECT_TRUE(fs::exists(dir / "ds" / "imu0" / "data.csv"));
+    fs::remove_all(dir / "ds");
   }
   // --out naming an existing file: refused, the file untouched.
   { std::ofstream(dir / "file") << "keep"; }
