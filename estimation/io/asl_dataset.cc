@@ -244,6 +244,15 @@ std::vector<int64_t> Times(const std::vector<Row>& rows) {
   return t_ns;
 }
 
+StreamSummary SummarizeImages(const std::string& name, const std::vector<ImageEntry>& images) {
+  StreamSummary summary = Summarize(name, Times(images));
+  for (const ImageEntry& image : images) {
+    if (image.present) continue;
+    if (summary.missing_files++ == 0) summary.first_missing = image.filename;
+  }
+  return summary;
+}
+
 }  // namespace
 
 // ---- single files ---------------------------------------------------------------------------
@@ -367,10 +376,7 @@ std::vector<ImageEntry> ReadImageList(const std::filesystem::path& file) {
                "give the file name relative to the data/ folder beside data.csv");
     }
     std::error_code ec;
-    if (!std::filesystem::is_regular_file(data_dir / relative, ec)) {
-      row.Fail("image " + (data_dir / relative).string() + " not found",
-               "copy the image there or remove the row");
-    }
+    image.present = std::filesystem::is_regular_file(data_dir / relative, ec);
     images.push_back(image);
   }
   return images;
@@ -431,7 +437,15 @@ AslDataset ReadAslDataset(const std::filesystem::path& dir) {
           "add " + CameraKey(c) + " with name, T_imu_cam, vo_sigma_position and vo_sigma_rotation");
     }
     const std::filesystem::path image_file = StreamFile(dir, CameraKey(c));
-    if (std::filesystem::exists(image_file, ec)) dataset.images[c] = ReadImageList(image_file);
+    if (std::filesystem::exists(image_file, ec)) {
+      dataset.images[c] = ReadImageList(image_file);
+      const StreamSummary summary = SummarizeImages(CameraKey(c), dataset.images[c]);
+      if (summary.missing_files > 0)
+        LOG(WARNING) << image_file.string() << ": " << summary.missing_files << " of "
+                     << summary.count << " listed images do not exist (first: "
+                     << (image_file.parent_path() / "data" / summary.first_missing).string()
+                     << "); estimate does not read them";
+    }
   }
 
   const std::filesystem::path truth_file = StreamFile(dir, kGroundTruthFolder);
@@ -474,7 +488,7 @@ std::vector<StreamSummary> SummarizeAslDataset(const AslDataset& dataset) {
     summaries.push_back(Summarize(kGroundTruthFolder, Times(*dataset.ground_truth)));
   for (int c = 0; c < kDatasetCameras; ++c) {
     if (!dataset.images[c].empty())
-      summaries.push_back(Summarize(CameraKey(c), Times(dataset.images[c])));
+      summaries.push_back(SummarizeImages(CameraKey(c), dataset.images[c]));
   }
   return summaries;
 }
@@ -485,9 +499,13 @@ std::string FormatStreamSummary(const StreamSummary& s) {
   std::snprintf(figures, sizeof(figures), " (%.3f s), mean %.2f Hz, largest gap %.3f s",
                 static_cast<double>(s.last_ns - s.first_ns) * 1e-9, s.mean_rate_hz,
                 static_cast<double>(s.max_gap_ns) * 1e-9);
+  std::string missing;
+  if (s.missing_files > 0)
+    missing = "; " + std::to_string(s.missing_files) + " listed files missing (first: " +
+              s.first_missing + ")";
   return s.name + ": " + std::to_string(s.count) + (s.count == 1 ? " row, " : " rows, ") +
          FormatNanosecondsAsSeconds(s.first_ns) + " s to " + FormatNanosecondsAsSeconds(s.last_ns) +
-         " s" + figures;
+         " s" + figures + missing;
 }
 
 }  // namespace dualspec::io

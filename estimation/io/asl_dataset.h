@@ -87,6 +87,9 @@ struct SensorsConfig {
 struct ImageEntry {
   int64_t t_ns = 0;
   std::string filename;
+  /// The file exists (readers: a listed image may be missing, e.g. a copy of a dataset without
+  /// its images; nothing in estimation reads them, so that is a warning, not an error).
+  bool present = true;
 };
 
 struct AslDataset {
@@ -97,9 +100,10 @@ struct AslDataset {
   std::array<std::vector<ImageEntry>, kDatasetCameras> images;  ///< empty = no images
 };
 
-/// Reads the dataset in `dir`. InputError when dir, sensors.yaml or imu0/data.csv is missing,
-/// when any file is malformed (file:line or key), when a VO stream has rows but sensors.yaml has
-/// no section for its camera, or when an image listed in camN/data.csv does not exist.
+/// Reads the dataset in `dir`. InputError when dir or sensors.yaml is missing, when there is no
+/// stream at all, when any file is malformed (file:line or key) or when a VO stream has rows but
+/// sensors.yaml has no section for its camera. Listed images that do not exist are kept with
+/// ImageEntry::present false and warned about once per camera.
 AslDataset ReadAslDataset(const std::filesystem::path& dir);
 
 /// Writes sensors.yaml and every stream: imu0 always, voN when it has rows or sensors.yaml has
@@ -135,6 +139,8 @@ struct StreamSummary {
   int64_t last_ns = 0;
   double mean_rate_hz = 0.0;  ///< (count - 1) / duration; 0 below two rows
   int64_t max_gap_ns = 0;     ///< largest interval between consecutive rows
+  size_t missing_files = 0;   ///< image lists: listed files that do not exist
+  std::string first_missing;  ///< the first of them
 };
 
 /// imu0, vo0, vo1 always; ground truth and image lists when present.

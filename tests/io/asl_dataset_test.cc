@@ -341,8 +341,6 @@ TEST(AslDataset, MalformedStreamsNameFileAndLine) {
        "#timestamp [ns],frame,p_TC_x,p_TC_y,p_TC_z,q_TC_w,q_TC_x,q_TC_y,q_TC_z\n"
        "1000,7,0,0,0,1,0,0,0\n",
        ":1: the header names column 3 'p_TC_x' where the layout has 'p_TC_y'"},
-      {"missing image", "cam0/data.csv", std::string(kImageHeader) + "\n1000,1000.png\n",
-       ":2: image "},
       {"image outside data/", "cam1/data.csv", std::string(kImageHeader) + "\n1000,../x.png\n",
        ":2: column 2 (filename): '../x.png' is not inside data/"},
   };
@@ -483,6 +481,26 @@ TEST(AslDataset, Summary) {
             "imu0: 201 rows, 1403636579.758555392 s to 1403636580.758555392 s (1.000 s), mean "
             "200.00 Hz, largest gap 0.005 s");
   EXPECT_EQ(FormatStreamSummary(summaries[2]), "vo1: empty");
+}
+
+TEST(AslDataset, MissingListedImagesAreCountedNotFatal) {
+  // A copy of a dataset without (some of) its images: estimation does not read them.
+  const auto dir = dualspec::testing::ScratchDir("asl");
+  WriteText(dir / "sensors.yaml", kSensorsYaml);
+  WriteText(dir / "imu0" / "data.csv", std::string(kImuHeader) + "\n1000,0,0,0,0,0,9.8\n");
+  WriteText(dir / "cam0" / "data.csv",
+            std::string(kImageHeader) + "\n1000,1000.png\n2000,2000.png\n3000,3000.png\n");
+  WriteText(dir / "cam0" / "data" / "2000.png", "not read");
+  const AslDataset d = ReadAslDataset(dir);
+  ASSERT_EQ(d.images[0].size(), 3u);
+  EXPECT_FALSE(d.images[0][0].present);
+  EXPECT_TRUE(d.images[0][1].present);
+  EXPECT_FALSE(d.images[0][2].present);
+  const std::vector<StreamSummary> summaries = SummarizeAslDataset(d);
+  ASSERT_EQ(summaries.back().name, "cam0");
+  EXPECT_EQ(summaries.back().missing_files, 2u);
+  EXPECT_CONTAINS(FormatStreamSummary(summaries.back()),
+                  "; 2 listed files missing (first: 1000.png)");
 }
 
 }  // namespace
