@@ -84,6 +84,14 @@ int Run() {
 
   // Every input is read and checked before anything is detected or written.
   const io::Camchain camchain = io::ReadCamchain(FLAGS_camchain);
+  if (!camchain.extras.empty() && camchain.extras[0].spectrum == "thermal") {
+    std::cerr << "dualspec handeye: error: " << FLAGS_camchain
+              << ": cam0 is a thermal camera calibrated alone (spectrum: thermal); hand-eye "
+                 "solves the visible camera C0 and chains the thermal one through T_C1_C0. "
+                 "Calibrate both cameras from one set (SET/visible and SET/thermal) and give "
+                 "that camchain.\nNothing was written.\n";
+    return kExitBadInput;
+  }
   input.rig = camchain.rig;
   if (options.consider_calibration_uncertainty)  // else its keys are not even read
     input.calibration_uncertainty =

@@ -29,9 +29,10 @@ void PrintCamchain(const std::string& path) {
   std::cout << path << ": " << chain.rig.cameras.size() << " camera(s)\n";
   for (size_t i = 0; i < chain.rig.cameras.size(); ++i) {
     const CameraIntrinsics& c = chain.rig.cameras[i];
-    std::cout << "  cam" << i << ": " << ModelName(c) << " " << c.width << "x" << c.height
-              << ", fx=" << c.params[0] << " fy=" << c.params[1] << " cx=" << c.params[2]
-              << " cy=" << c.params[3] << "\n";
+    const std::string spectrum = i < chain.extras.size() ? chain.extras[i].spectrum : "";
+    std::cout << "  cam" << i << (spectrum.empty() ? "" : " (" + spectrum + ")") << ": "
+              << ModelName(c) << " " << c.width << "x" << c.height << ", fx=" << c.params[0]
+              << " fy=" << c.params[1] << " cx=" << c.params[2] << " cy=" << c.params[3] << "\n";
     if (i > 0) {
       const auto [angle, distance] = PoseDistance(SE3d(), chain.rig.T_Ci_C0[i]);
       std::cout << "        T_C" << i << "_C0: rotation " << angle * 180.0 / M_PI

@@ -176,6 +176,7 @@ io::Camchain MakeCamchain(const CalibrationResult& result) {
     camchain.rig.T_Ci_C0.push_back(c == 1 && result.has_extrinsic ? result.T_C1_C0
                                                                   : SE3d::Identity());
     io::CamchainExtras extras;
+    extras.spectrum = c == 0 ? "visible" : "thermal";
     const Eigen::VectorXd& sigma = camera.sigma;
     extras.lists["intrinsics_sigma"] = {sigma[0], sigma[1], sigma[2], sigma[3]};
     extras.lists["distortion_coeffs_sigma"] =

@@ -16,9 +16,9 @@ namespace dualspec::io {
 namespace {
 
 // Keys this module reads or deliberately drops; anything else numeric goes to the extras.
-const std::set<std::string> kCameraKeys = {"camera_model",      "intrinsics",  "distortion_model",
-                                           "distortion_coeffs", "resolution",  "T_cn_cnm1",
-                                           "rostopic",          "cam_overlaps"};
+const std::set<std::string> kCameraKeys = {"camera_model",      "intrinsics",   "distortion_model",
+                                           "distortion_coeffs", "resolution",   "T_cn_cnm1",
+                                           "rostopic",          "cam_overlaps", "spectrum"};
 
 constexpr char kSupportedModels[] =
     "dualspec supports camera_model pinhole with distortion_model radtan or equidistant "
@@ -139,6 +139,12 @@ CameraIntrinsics ReadCamera(const YamlNode& cam, CamchainExtras* extras) {
   for (const std::string& key : cam.Keys()) {
     if (key == "rostopic") {
       extras->rostopic = cam.Get(key, "").AsString();
+    } else if (key == "spectrum") {
+      const YamlNode node = cam.Get(key, "");
+      extras->spectrum = node.AsString();
+      if (extras->spectrum != "visible" && extras->spectrum != "thermal")
+        node.Fail("spectrum must be visible or thermal, not '" + extras->spectrum + "'",
+                  "write spectrum: visible or spectrum: thermal (or leave the key out)");
     } else if (!kCameraKeys.count(key)) {
       ReadExtra(cam.Get(key, ""), key, extras);
     }
@@ -213,10 +219,17 @@ void WriteCamchain(const std::filesystem::path& file, const Camchain& camchain) 
   const auto [angle0, distance0] = PoseDistance(rig.T_Ci_C0[0], SE3d::Identity());
   if (angle0 > 1e-12 || distance0 > 1e-12) refuse("T_Ci_C0[0] is not the identity");
 
+  for (const CamchainExtras& extras : camchain.extras)
+    if (!extras.spectrum.empty() && extras.spectrum != "visible" && extras.spectrum != "thermal")
+      refuse("spectrum '" + extras.spectrum + "' is not visible or thermal");
+  const bool thermal_first = !camchain.extras.empty() && camchain.extras[0].spectrum == "thermal";
+
   YamlWriter yaml(file);
-  yaml.Comment(
-      "Camera chain, Kalibr camchain layout (docs/formats.md). cam0 is the visible camera C0.\n"
-      "T_cn_cnm1 of camN is T_CN_C(N-1): it maps cam(N-1) coordinates to camN coordinates.");
+  yaml.Comment(std::string("Camera chain, Kalibr camchain layout (docs/formats.md). ") +
+               (thermal_first ? "cam0 is the thermal camera (calibrated without a visible one)."
+                              : "cam0 is the visible camera C0.") +
+               "\nT_cn_cnm1 of camN is T_CN_C(N-1): it maps cam(N-1) coordinates to camN "
+               "coordinates.");
   for (size_t i = 0; i < rig.cameras.size(); ++i) {
     const CameraIntrinsics& camera = rig.cameras[i];
     const std::string name = "cam" + std::to_string(i);
@@ -237,6 +250,7 @@ void WriteCamchain(const std::filesystem::path& file, const Camchain& camchain) 
     if (camchain.extras.empty()) continue;
     const CamchainExtras& extras = camchain.extras[i];
     if (!extras.rostopic.empty()) yaml.String(1, "rostopic", extras.rostopic);
+    if (!extras.spectrum.empty()) yaml.String(1, "spectrum", extras.spectrum);
     std::set<std::string> written;
     const auto check_key = [&](const std::string& key) {
       if (kCameraKeys.count(key) || !written.insert(key).second)

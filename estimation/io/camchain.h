@@ -17,7 +17,11 @@ namespace dualspec::io {
 /// Per-camera keys beyond the camchain's own, kept through a read/write round trip. Writers use
 /// it to add results (e.g. intrinsics_sigma from calibrate); readers fill it from unknown keys.
 struct CamchainExtras {
-  std::string rostopic;                              ///< Kalibr/OpenVINS topic; "" = none
+  std::string rostopic;  ///< Kalibr/OpenVINS topic; "" = none
+  /// dualspec's `spectrum: visible|thermal` ("" = not said). calibrate writes it: a set of thermal
+  /// images alone is calibrated as cam0 (Kalibr numbers from cam0), which the spec's cam0 =
+  /// visible would otherwise misread.
+  std::string spectrum;
   std::map<std::string, double> scalars;             ///< e.g. reprojection_rms_px: 0.21
   std::map<std::string, std::vector<double>> lists;  ///< e.g. intrinsics_sigma: [..]
 };

@@ -129,6 +129,26 @@ TEST(HandEyeCommand, BadInputWritesNothing) {
   EXPECT_NE(run.output.find("robot_poses.csv:2"), std::string::npos) << run.output;
   EXPECT_FALSE(fs::exists(dir / "OUT4"));
 
+  // A camchain of the thermal camera alone (calibrate writes it as cam0, spectrum: thermal).
+  {
+    io::Camchain thermal = io::ReadCamchain(RenderedSet() / "truth" / "camchain.yaml");
+    thermal.rig.cameras.erase(thermal.rig.cameras.begin());
+    thermal.rig.names = {"cam0"};
+    thermal.rig.T_Ci_C0 = {SE3d::Identity()};
+    thermal.extras.assign(1, {});
+    thermal.extras[0].spectrum = "thermal";
+    io::WriteCamchain(dir / "thermal_camchain.yaml", thermal);
+    io::WriteRobotPoses(set / "robot_poses.csv", poses);
+    run = RunTool("handeye --set='" + set.string() + "' --camchain='" +
+                      (dir / "thermal_camchain.yaml").string() + "' --out='" +
+                      (dir / "OUT7").string() + "'",
+                  dir / "run7.log");
+    EXPECT_EQ(run.exit_code, 2) << run.output;
+    EXPECT_NE(run.output.find("cam0 is a thermal camera calibrated alone"), std::string::npos)
+        << run.output;
+    EXPECT_FALSE(fs::exists(dir / "OUT7"));
+  }
+
   // Translations in millimetres: refused, with the mistake named.
   std::vector<io::RobotPose> in_mm = poses;
   for (io::RobotPose& pose : in_mm)

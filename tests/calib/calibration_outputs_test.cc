@@ -160,6 +160,8 @@ TEST(OutputsSingleCameraTest, ThermalAloneIsCam0) {
   ASSERT_EQ(chain.rig.cameras.size(), 1u);
   EXPECT_EQ(chain.rig.cameras[0].width, 160);
   EXPECT_EQ(chain.extras[0].lists.count("T_cn_cnm1_rotation_sigma_deg"), 0u);
+  // The file says so (the spec's cam0 is the visible camera).
+  EXPECT_EQ(chain.extras[0].spectrum, "thermal");
 }
 
 }  // namespace

@@ -122,6 +122,29 @@ TEST(Camchain, RoundTripTwoCameras) {
   EXPECT_EQ(ListDir(dir), std::vector<std::string>{"camchain.yaml"});
 }
 
+TEST(Camchain, SpectrumRoundTripAndAThermalCam0IsSaidInTheHeader) {
+  std::mt19937 rng(2);
+  Camchain chain;
+  chain.rig.names = {"cam0"};
+  chain.rig.cameras = {MakeCamera(CameraModelType::kPinholeRadtan, 4, &rng)};
+  chain.rig.T_Ci_C0 = {SE3d::Identity()};
+  chain.extras.resize(1);
+  chain.extras[0].spectrum = "thermal";
+  const auto dir = dualspec::testing::ScratchDir("camchain");
+  WriteCamchain(dir / "camchain.yaml", chain);
+  EXPECT_EQ(ReadCamchain(dir / "camchain.yaml").extras[0].spectrum, "thermal");
+  const std::string text = ReadText(dir / "camchain.yaml");
+  EXPECT_CONTAINS(text, "cam0 is the thermal camera");
+  EXPECT_CONTAINS(text, "  spectrum: thermal\n");
+  // Anything else is refused at its line.
+  WriteText(dir / "bad.yaml", Replace(text, "spectrum: thermal", "spectrum: infrared"));
+  EXPECT_CONTAINS(ErrorMessage([&] { ReadCamchain(dir / "bad.yaml"); }),
+                  "cam0.spectrum: spectrum must be visible or thermal, not 'infrared'");
+  chain.extras[0].spectrum = "uv";
+  EXPECT_THROW(WriteCamchain(dir / "uv.yaml", chain), OutputError);
+  EXPECT_FALSE(std::filesystem::exists(dir / "uv.yaml"));
+}
+
 TEST(Camchain, RoundTripThreeCamerasAllModels) {
   std::mt19937 rng(2);
   CameraRig rig;
