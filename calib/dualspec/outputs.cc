@@ -195,6 +195,7 @@ io::Camchain MakeCamchain(const CalibrationResult& result) {
                                                         result.translation_sigma_mm.y(),
                                                         result.translation_sigma_mm.z()};
       extras.lists["T_cn_cnm1_covariance"] = ToVector(result.extrinsic_covariance);
+      extras.lists["joint_covariance"] = ToVector(result.joint_covariance);
     }
     camchain.extras.push_back(extras);
   }

@@ -870,6 +870,8 @@ class DualProblem {
     if (both_) {
       blocks.emplace_back(extrinsic_.data(), extrinsic_.data());
       blocks.emplace_back(intrinsics_[1].data(), extrinsic_.data());
+      blocks.emplace_back(intrinsics_[0].data(), extrinsic_.data());
+      blocks.emplace_back(intrinsics_[0].data(), intrinsics_[1].data());
     }
     if (!covariance.Compute(blocks, problem_.get())) {
       throw CalibrationInputError(
@@ -895,6 +897,15 @@ class DualProblem {
       covariance.GetCovarianceBlockInTangentSpace(intrinsics_[1].data(), extrinsic_.data(),
                                                   Cie.data());
       intrinsics1_extrinsic_covariance_ = s2 * Cie;
+      const int n0 = NumFreeIntrinsics(options_.models[0]);
+      Eigen::Matrix<double, Eigen::Dynamic, 6, Eigen::RowMajor> C0e(n0, 6);
+      covariance.GetCovarianceBlockInTangentSpace(intrinsics_[0].data(), extrinsic_.data(),
+                                                  C0e.data());
+      intrinsics0_extrinsic_covariance_ = s2 * C0e;
+      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> C01(n0, n);
+      covariance.GetCovarianceBlockInTangentSpace(intrinsics_[0].data(), intrinsics_[1].data(),
+                                                  C01.data());
+      intrinsics01_covariance_ = s2 * C01;
     }
   }
 
@@ -1019,6 +1030,19 @@ class DualProblem {
           result_.extrinsic_covariance.diagonal().cwiseMax(0.0).cwiseSqrt();
       result_.rotation_sigma_deg = sigma.head<3>() * 180.0 / kPi;
       result_.translation_sigma_mm = sigma.tail<3>() * 1000.0;
+      // [intrinsics 0; intrinsics 1; T_C1_C0 as [phi; p]], the extrinsic columns through G.
+      const Eigen::Index n0 = intrinsics_covariance_[0].rows();
+      const Eigen::Index n1 = intrinsics_covariance_[1].rows();
+      Eigen::MatrixXd& J = result_.joint_covariance;
+      J = Eigen::MatrixXd::Zero(n0 + n1 + 6, n0 + n1 + 6);
+      J.topLeftCorner(n0, n0) = intrinsics_covariance_[0];
+      J.block(n0, n0, n1, n1) = intrinsics_covariance_[1];
+      J.bottomRightCorner<6, 6>() = result_.extrinsic_covariance;
+      J.block(0, n0, n0, n1) = intrinsics01_covariance_;
+      J.block(0, n0 + n1, n0, 6) = intrinsics0_extrinsic_covariance_ * G.transpose();
+      J.block(n0, n0 + n1, n1, 6) = intrinsics1_extrinsic_covariance_ * G.transpose();
+      const Eigen::MatrixXd symmetric = J.selfadjointView<Eigen::Upper>();
+      J = symmetric;
     }
     result_.num_pairs_used = both_ ? CountPairs() : 0;
     for (const Stem& stem : stems_) {
@@ -1052,7 +1076,9 @@ class DualProblem {
   double final_cost_ = 0.0;
   std::array<Eigen::MatrixXd, kNumCameras> intrinsics_covariance_;
   Eigen::Matrix<double, 6, 6> extrinsic_tangent_covariance_ = Eigen::Matrix<double, 6, 6>::Zero();
-  Eigen::MatrixXd intrinsics1_extrinsic_covariance_;
+  Eigen::MatrixXd intrinsics1_extrinsic_covariance_;  // tangent of the extrinsic
+  Eigen::MatrixXd intrinsics0_extrinsic_covariance_;
+  Eigen::MatrixXd intrinsics01_covariance_;
 };
 
 }  // namespace

@@ -148,6 +148,9 @@ struct CalibrationResult {
   Eigen::Matrix<double, 6, 6> extrinsic_covariance = Eigen::Matrix<double, 6, 6>::Zero();
   Eigen::Vector3d rotation_sigma_deg = Eigen::Vector3d::Zero();
   Eigen::Vector3d translation_sigma_mm = Eigen::Vector3d::Zero();
+  /// Both cameras: the covariance of [cam0 intrinsics; cam1 intrinsics; T_C1_C0 as [phi; p]]
+  /// (camchain layouts), i.e. the blocks above with their cross-covariances; else empty.
+  Eigen::MatrixXd joint_covariance;
   /// Board pose per used stem, T_Cref_K with Cref = C0 (C1 when only camera 1 was calibrated).
   std::map<std::string, SE3d> board_poses;
   std::vector<ImageReport> images;  ///< every input observation, in input order

@@ -637,30 +637,40 @@ class HandEyeProblem {
     if (options_.consider_calibration_uncertainty) AddCalibrationUncertainty(Gx, Gz, Ge);
   }
 
-  /// A held parameter block with a known covariance (in its tangent space).
+  /// A held parameter block with a known covariance (in its tangent space) and where it sits in
+  /// the joint covariance: rows [joint_offset, +to_tangent.cols()), mapped by to_tangent.
   struct ConsideredBlock {
     double* block;
     Eigen::MatrixXd covariance;
     std::string name;
+    Eigen::Index joint_offset = 0;
+    Eigen::MatrixXd to_tangent;
   };
 
   /// Consider covariance: the held intrinsics and T_C1_C0 are not estimated, but an error dc in
   /// them moves the estimate x (every estimated block, robot poses included) by
   /// dx = -A^-1 B dc, with A = J_x^T J_x and B = J_x^T J_c at the solution; so
-  /// Cov(x) = A^-1 + G C_c G^T and Cov(x, c) = G C_c, G = -A^-1 B. The camchain gives no
-  /// cross-covariance between its cameras' intrinsics and T_C1_C0: they are taken independent.
+  /// Cov(x) = A^-1 + G C_c G^T and Cov(x, c) = G C_c, G = -A^-1 B. With the camchain's joint
+  /// covariance C_c has the cross-covariances of its cameras' intrinsics and T_C1_C0 (they are
+  /// estimated together and correlated); without, the blocks are taken as independent.
   void AddCalibrationUncertainty(const Mat6& Gx, const Mat6& Gz, const Mat6& Ge) {
     const CalibrationUncertainty& u = input_.calibration_uncertainty;
+    const bool joint = u.joint.size() > 0;
     std::vector<ConsideredBlock> considered;
     for (int c = 0; c < kNumCameras; ++c) {
       if (u.intrinsics[c].size() == 0 || !problem_->HasParameterBlock(intrinsics_[c].data()))
         continue;  // not known, or the camera's views are not in the problem
       const Eigen::Index n = u.intrinsics[c].rows();
-      Eigen::MatrixXd C = Eigen::MatrixXd::Zero(intrinsics_[c].size(), intrinsics_[c].size());
-      C.topLeftCorner(n, n) = u.intrinsics[c];  // a radtan4 camera's k3 stays exact (0)
-      considered.push_back({intrinsics_[c].data(), C, "cam" + std::to_string(c) + " intrinsics"});
+      // A radtan4 camera's k3 stays exact (0): the tangent pads the camchain's entries.
+      Eigen::MatrixXd T = Eigen::MatrixXd::Zero(intrinsics_[c].size(), n);
+      T.topRows(n).setIdentity();
+      considered.push_back({intrinsics_[c].data(), T * u.intrinsics[c] * T.transpose(),
+                            "cam" + std::to_string(c) + " intrinsics",
+                            c == 0 ? 0 : u.intrinsics[0].rows(), T});
     }
-    // No thermal view in the solve: T_H_C1 = X T_C1_C0^-1 with the two independent.
+    const Eigen::Index joint_extrinsic = joint ? u.joint.rows() - 6 : 0;
+    // No thermal view in the solve: T_H_C1 = X T_C1_C0^-1, correlated only through the joint
+    // covariance (below).
     const bool unlinked_extrinsic = result_.has_camera1 && !thermal_in_problem_ && u.T_C1_C0;
     if (unlinked_extrinsic) {
       C_ee_ = *u.T_C1_C0;
@@ -669,7 +679,8 @@ class HandEyeProblem {
     const bool held_extrinsic = thermal_in_problem_ && !options_.refine_extrinsic && u.T_C1_C0;
     if (held_extrinsic) {
       const Mat6 Ge_inv = Ge.inverse();
-      considered.push_back({E_.data(), Ge_inv * *u.T_C1_C0 * Ge_inv.transpose(), "T_C1_C0"});
+      considered.push_back({E_.data(), Ge_inv * *u.T_C1_C0 * Ge_inv.transpose(), "T_C1_C0",
+                            joint_extrinsic, Ge_inv});
     }
     if (considered.empty()) {
       if (unlinked_extrinsic) result_.considered.push_back("T_C1_C0");
@@ -707,11 +718,27 @@ class HandEyeProblem {
     const Eigen::MatrixXd B = Eigen::MatrixXd(Jx.transpose() * Jc);
     const Eigen::MatrixXd G = -A.ldlt().solve(B);
     Eigen::MatrixXd Cc = Eigen::MatrixXd::Zero(num_considered, num_considered);
-    int offset = 0;
-    for (const ConsideredBlock& b : considered) {
-      const Eigen::Index n = b.covariance.rows();
-      Cc.block(offset, offset, n, n) = b.covariance;
-      offset += static_cast<int>(n);
+    Eigen::MatrixXd C_c_e = Eigen::MatrixXd::Zero(num_considered, 6);  // Cov(c, T_C1_C0 [phi; p])
+    for (size_t a = 0, row = 0; a < considered.size(); ++a) {
+      const ConsideredBlock& ba = considered[a];
+      const Eigen::Index na = ba.covariance.rows();
+      for (size_t b = 0, col = 0; b < considered.size(); ++b) {
+        const ConsideredBlock& bb = considered[b];
+        const Eigen::Index nb = bb.covariance.rows();
+        if (a == b) {
+          Cc.block(row, col, na, nb) = ba.covariance;
+        } else if (joint) {
+          Cc.block(row, col, na, nb) = ba.to_tangent *
+                                       u.joint.block(ba.joint_offset, bb.joint_offset,
+                                                     ba.to_tangent.cols(), bb.to_tangent.cols()) *
+                                       bb.to_tangent.transpose();
+        }
+        col += nb;
+      }
+      if (joint)
+        C_c_e.middleRows(row, na) = ba.to_tangent * u.joint.block(ba.joint_offset, joint_extrinsic,
+                                                                  ba.to_tangent.cols(), 6);
+      row += na;
     }
     const Eigen::MatrixXd GC = G * Cc;
     const Eigen::MatrixXd added = GC * G.transpose();
@@ -726,12 +753,16 @@ class HandEyeProblem {
       // with X through the thermal views, enter the chained T_H_C1.
       C_ee_ = *u.T_C1_C0;
       C_xe_ = Gx * Mat6(GC.block<6, 6>(0, num_considered - 6)) * Ge.transpose();
+    } else if (unlinked_extrinsic && joint) {
+      // X moves with the considered intrinsics, which are correlated with T_C1_C0.
+      C_xe_ = Gx * Mat6((G.topRows<6>() * C_c_e).eval());
     }
     C_xx_ = 0.5 * (C_xx_ + C_xx_.transpose());
     C_zz_ = 0.5 * (C_zz_ + C_zz_.transpose());
     C_ee_ = 0.5 * (C_ee_ + C_ee_.transpose());
     for (const ConsideredBlock& b : considered) result_.considered.push_back(b.name);
     if (unlinked_extrinsic) result_.considered.push_back("T_C1_C0");
+    if (joint && result_.considered.size() > 1) result_.considered.push_back("their correlations");
   }
 
   /// Covariance of T_H_C1 = X * E^-1 by a numerical Jacobian of the composition.
@@ -902,6 +933,12 @@ CalibrationUncertainty CalibrationUncertaintyFromCamchain(const io::Camchain& ca
     if (c == 1) {
       if (const auto it = lists.find("T_cn_cnm1_covariance"); it != lists.end())
         u.T_C1_C0 = Mat6(CovarianceFromList(it->second, 6, cam + ".T_cn_cnm1_covariance", file));
+      const auto it = lists.find("joint_covariance");
+      if (it != lists.end() && u.intrinsics[0].size() > 0 && u.intrinsics[1].size() > 0 &&
+          u.T_C1_C0) {
+        const Eigen::Index n = u.intrinsics[0].rows() + u.intrinsics[1].rows() + 6;
+        u.joint = CovarianceFromList(it->second, n, cam + ".joint_covariance", file);
+      }
     }
   }
   return u;

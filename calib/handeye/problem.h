@@ -66,10 +66,15 @@ struct CalibrationUncertainty {
   std::array<Eigen::MatrixXd, 2> intrinsics;
   /// Covariance of T_C1_C0 as [phi; p] with R_true = R Exp(phi), p_true = p + dp.
   std::optional<Eigen::Matrix<double, 6, 6>> T_C1_C0;
+  /// Covariance of [cam0 intrinsics; cam1 intrinsics; T_C1_C0 as [phi; p]] (the camchain's
+  /// joint_covariance on cam1): the cross-covariances of the blocks above; empty = not known
+  /// (the blocks are then taken as independent).
+  Eigen::MatrixXd joint;
   bool empty() const { return intrinsics[0].size() == 0 && intrinsics[1].size() == 0 && !T_C1_C0; }
 };
 
-/// The calibration uncertainty in a camchain's extra keys (absent keys: not known).
+/// The calibration uncertainty in a camchain's extra keys (absent keys: not known; the joint
+/// covariance is read only with both cameras' intrinsics covariances and T_C1_C0's).
 /// io::InputError naming `file` and the key for a wrong size, non-finite values, or a matrix
 /// that is not symmetric positive semi-definite.
 CalibrationUncertainty CalibrationUncertaintyFromCamchain(const io::Camchain& camchain,

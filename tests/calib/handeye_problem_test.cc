@@ -16,6 +16,8 @@
 #include <string>
 #include <vector>
 
+#include "calib/dualspec/problem.h"
+#include "calib/dualspec/synthetic_observations.h"
 #include "calib/handeye/simulation.h"
 #include "estimation/models/camera/camera.h"
 
@@ -300,6 +302,88 @@ TEST(HandEyeProblem, SigmasIncludeTheCamchainsUncertainty) {
     EXPECT_GT(rms_exact, 2.0) << k;
     EXPECT_GE(rms_considered, 0.7) << k;
     EXPECT_LE(rms_considered, 1.4) << k;
+  }
+}
+
+TEST(HandEyeProblem, SigmasIncludeTheCamchainsCrossCovariances) {
+  // A real calibration's intrinsics and T_C1_C0 are estimated together and correlated (the
+  // thermal principal point with the extrinsic rotation, above all). Here the camchain error is
+  // one draw from the joint covariance of an actual (synthetic, 10-pair) calibration of the same
+  // rig, as calibrate writes it (joint_covariance); the hand-eye sigmas with that joint
+  // covariance are checked over 20 seeds against those with its blocks taken as independent.
+  const HandEyeSimulation base = DefaultHandEyeSimulation(HandEyeSetup::kEyeInHand, 20, 61, 160);
+  SyntheticSetSpec spec;
+  spec.rig = base.set.rig;
+  spec.board = base.set.board;
+  spec.num_pairs = 10;
+  spec.noise_px = {0.3, 0.3};
+  spec.seed = 5;
+  CalibrationOptions calibration_options;  // the rig's models (radtan4 has 8 parameters)
+  for (int c = 0; c < 2; ++c)
+    calibration_options.models[c] = spec.rig.cameras[c].params.size() == 8
+                                        ? IntrinsicsModel::kRadtan4
+                                        : IntrinsicsModel::kRadtan5;
+  const CalibrationResult calibration =
+      Calibrate(SynthesizeObservations(spec).observations, spec.board, calibration_options);
+  ASSERT_TRUE(calibration.has_extrinsic);
+  const Eigen::MatrixXd& joint = calibration.joint_covariance;
+  const Eigen::Index n0 = calibration.cameras[0].covariance.rows();
+  const Eigen::Index n1 = calibration.cameras[1].covariance.rows();
+  ASSERT_EQ(joint.rows(), n0 + n1 + 6);
+  // Its blocks are the per-camera and extrinsic covariances the camchain also carries.
+  EXPECT_TRUE(joint.topLeftCorner(n0, n0).isApprox(calibration.cameras[0].covariance));
+  EXPECT_TRUE(joint.block(n0, n0, n1, n1).isApprox(calibration.cameras[1].covariance));
+  EXPECT_TRUE((joint.bottomRightCorner<6, 6>().isApprox(calibration.extrinsic_covariance)));
+  const Eigen::VectorXd s = joint.diagonal().cwiseSqrt();
+  const Eigen::MatrixXd correlation = s.asDiagonal().inverse() * joint * s.asDiagonal().inverse();
+  const double strongest = correlation.block(n0, n0 + n1, n1, 6).cwiseAbs().maxCoeff();
+  std::cout << "largest |correlation| of cam1 intrinsics with T_C1_C0: " << strongest << "\n";
+  EXPECT_GT(strongest, 0.5);
+
+  constexpr int kSeeds = 20;
+  std::array<double, 2> sum_joint = {0.0, 0.0}, sum_blocks = {0.0, 0.0};
+  int n = 0;
+  for (uint64_t seed = 1; seed <= kSeeds; ++seed) {
+    const HandEyeSimulation sim =
+        DefaultHandEyeSimulation(HandEyeSetup::kEyeInHand, 20, 60 + seed, 160);
+    std::mt19937_64 rng(700 + seed);
+    HandEyeInput input = SyntheticHandEyeInput(sim, SampleHandEyePoses(sim), 0.15, &rng);
+    const Eigen::VectorXd d = Draw(joint, &rng);
+    input.rig.cameras[0].params += d.head(n0);
+    input.rig.cameras[1].params += d.segment(n0, n1);
+    const SE3d T_C1_C0_true = sim.set.rig.T_Ci_C0[1];
+    input.rig.T_Ci_C0[1] =
+        SE3d(T_C1_C0_true.rotation() * ExpQuaternion(Eigen::Vector3d(d.segment<3>(n0 + n1))),
+             Eigen::Vector3d(T_C1_C0_true.translation() + d.tail<3>()));
+    CalibrationUncertainty& u = input.calibration_uncertainty;
+    u.intrinsics = {calibration.cameras[0].covariance, calibration.cameras[1].covariance};
+    u.T_C1_C0 = calibration.extrinsic_covariance;
+    u.joint = joint;
+    const HandEyeResult with_joint = SolveHandEye(input, {});
+    EXPECT_EQ(with_joint.considered,
+              (std::vector<std::string>{"cam0 intrinsics", "cam1 intrinsics", "T_C1_C0",
+                                        "their correlations"}));
+    u.joint.resize(0, 0);
+    const HandEyeResult with_blocks = SolveHandEye(input, {});
+    EXPECT_LT(PoseDistance(with_joint.camera0.T, with_blocks.camera0.T).second, 1e-12);
+    const SE3d T_E_C1_true = sim.X * T_C1_C0_true.inverse();
+    for (int k = 0; k < 2; ++k) {
+      const SE3d& truth = k == 0 ? sim.X : T_E_C1_true;
+      sum_joint[k] +=
+          NormalizedError(k == 0 ? with_joint.camera0 : with_joint.camera1, truth).squaredNorm();
+      sum_blocks[k] +=
+          NormalizedError(k == 0 ? with_blocks.camera0 : with_blocks.camera1, truth).squaredNorm();
+    }
+    n += 6;
+  }
+  for (int k = 0; k < 2; ++k) {
+    const double rms_joint = std::sqrt(sum_joint[k] / n);
+    const double rms_blocks = std::sqrt(sum_blocks[k] / n);
+    std::cout << "T_E_C" << k << " RMS(error/sigma) over " << kSeeds
+              << " seeds, camchain error drawn from a calibration's joint covariance: with it "
+              << rms_joint << ", its blocks as independent " << rms_blocks << "\n";
+    EXPECT_GE(rms_joint, 0.7) << k;
+    EXPECT_LE(rms_joint, 1.4) << k;
   }
 }
 
