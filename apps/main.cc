@@ -70,9 +70,9 @@ std::vector<std::string> FlagFileArgs(const std::string& files, int depth, std::
 /// What is wrong with the flags, or "" (gflags itself would print an error and exit 1 without
 /// pointing to the help), including those of --flagfile files. Flags of other commands pass, as
 /// gflags accepts them; gflags' environment flags are left to it.
-std::string FlagProblem(const std::vector<std::string>& args, int depth = 0) {
-  // Names gflags is told to let pass (--undefok=a,b).
-  std::vector<std::string> undefok;
+std::string FlagProblem(const std::vector<std::string>& args, int depth = 0,
+                        std::vector<std::string> undefok = {}) {
+  // Names gflags is told to let pass (--undefok=a,b), here or where the flag file was named.
   for (const std::string& arg : args) {
     for (const char* prefix : {"--undefok=", "-undefok="}) {
       if (arg.rfind(prefix, 0) != 0) continue;
@@ -99,7 +99,7 @@ std::string FlagProblem(const std::vector<std::string>& args, int depth = 0) {
       }
       std::string problem;
       const std::vector<std::string> included = FlagFileArgs(files, depth, &problem);
-      if (problem.empty()) problem = FlagProblem(included, depth + 1);
+      if (problem.empty()) problem = FlagProblem(included, depth + 1, undefok);
       if (!problem.empty())
         return problem.rfind("--flagfile", 0) == 0 ? problem
                                                    : problem + " (in --flagfile " + files + ")";

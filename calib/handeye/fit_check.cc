@@ -5,10 +5,19 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <sstream>
 
 namespace dualspec::calib {
 namespace {
+
+std::string Fixed(double value, int decimals) {
+  std::ostringstream s;
+  s.setf(std::ios::fixed);
+  s.precision(decimals);
+  s << value;
+  return s.str();
+}
 
 std::string Px(double value) {
   std::ostringstream s;
@@ -17,6 +26,8 @@ std::string Px(double value) {
   s << value;
   return s.str() + " px";
 }
+
+int NumChanges(const HandEyeReading& r) { return r.other_setup + r.millimetres + r.xyzw; }
 
 HandEyeSetup Other(HandEyeSetup setup) {
   return setup == HandEyeSetup::kEyeInHand ? HandEyeSetup::kEyeToHand : HandEyeSetup::kEyeInHand;
@@ -48,8 +59,11 @@ std::string HandEyeReading::Describe(HandEyeSetup given) const {
 
 std::vector<HandEyeReading> AlternativeHandEyeReadings() {
   std::vector<HandEyeReading> readings;
-  for (int bits = 1; bits < 8; ++bits)
-    readings.push_back({(bits & 1) != 0, (bits & 2) != 0, (bits & 4) != 0});
+  for (int changes = 1; changes <= 3; ++changes)
+    for (int bits = 1; bits < 8; ++bits) {
+      const HandEyeReading r{(bits & 1) != 0, (bits & 2) != 0, (bits & 4) != 0};
+      if (NumChanges(r) == changes) readings.push_back(r);
+    }
   return readings;
 }
 
@@ -68,43 +82,58 @@ HandEyeInput ReinterpretHandEyeInput(const HandEyeInput& input, const HandEyeRea
 }
 
 std::string ExplainHandEyeMisfit(const HandEyeInput& input, const HandEyeOptions& options,
-                                 double median_px) {
+                                 const HandEyeFit& fit) {
   std::ostringstream s;
-  s << "the solution does not fit the images: the median view is off by " << Px(median_px)
-    << " RMS (at most " << Px(options.max_median_view_rms_px)
-    << " expected; real sets fit to 0.1-0.5 px). ";
-  LOG(INFO) << "hand-eye: median view residual " << Px(median_px)
-            << "; trying other readings of the input";
+  const double robot_deg = std::max(1.0, 10 * options.robot_rotation_sigma_deg);
+  const double robot_mm = std::max(10.0, 10 * options.robot_translation_sigma_mm);
+  const bool pixels_fit = fit.median_view_rms_px <= options.max_median_view_rms_px;
+  s << "the solution does not fit the images: ";
+  if (pixels_fit) {
+    s << "it moves the median robot pose by " << Fixed(fit.median_robot_correction_deg, 2)
+      << " deg / " << Fixed(fit.median_robot_correction_mm, 1) << " mm (at most "
+      << Fixed(robot_deg, 1) << " deg / " << Fixed(robot_mm, 1) << " mm expected of any robot). ";
+  } else {
+    s << "the median view is off by " << Px(fit.median_view_rms_px) << " RMS (at most "
+      << Px(options.max_median_view_rms_px) << " expected; real sets fit to 0.1-0.5 px). ";
+  }
+  if (!options.quiet) LOG(INFO) << "hand-eye: the solution does not fit; trying other readings";
   HandEyeOptions quick = options;
   quick.estimate_noise = false;
   quick.max_iterations = 30;
-  // Camera 0 alone tells a misreading (thermal views only when there is no camera 0 view).
-  const bool has_visible = std::any_of(input.views.begin(), input.views.end(),
-                                       [](const HandEyeView& v) { return v.camera == 0; });
-  quick.use_thermal = !has_visible;
   quick.max_median_view_rms_px = 0.0;
+  quick.quiet = true;
+  double reach_m = 0.0;
+  for (const io::RobotPose& pose : input.robot_poses)
+    reach_m = std::max(reach_m, pose.T_B_E.translation().norm());
+  // The fewest changes that fit, the best of those: with few poses more than one may.
+  std::optional<HandEyeReading> best;
   double best_px = std::numeric_limits<double>::infinity();
-  HandEyeReading best;
-  for (const HandEyeReading& reading : AlternativeHandEyeReadings()) {
-    double px = std::numeric_limits<double>::infinity();
-    try {
-      px = HandEyeMedianViewRms(ReinterpretHandEyeInput(input, reading), quick);
-    } catch (const HandEyeInputError&) {
-      continue;  // this reading is not even solvable (e.g. degenerate): not the one
-    }
-    if (px < best_px) {
-      best_px = px;
+  for (int changes = 1; changes <= 3 && !best; ++changes) {
+    for (const HandEyeReading& reading : AlternativeHandEyeReadings()) {
+      if (NumChanges(reading) != changes) continue;
+      if (reading.millimetres && reach_m <= kMaxRobotReachM) continue;
+      HandEyeFit candidate;
+      try {
+        candidate = QuickHandEyeFit(ReinterpretHandEyeInput(input, reading), quick);
+      } catch (const HandEyeInputError&) {
+        continue;  // this reading is not even solvable (e.g. degenerate): not the one
+      }
+      if (!candidate.Fits(options) || candidate.median_view_rms_px >= best_px) continue;
+      if (!pixels_fit && candidate.median_view_rms_px > 0.2 * fit.median_view_rms_px) continue;
       best = reading;
+      best_px = candidate.median_view_rms_px;
     }
   }
-  if (best_px <= options.max_median_view_rms_px && best_px <= 0.2 * median_px) {
-    s << "It fits (" << Px(best_px) << ") if " << best.Describe(input.setup) << ".";
+  if (best) {
+    s << "It fits (" << Px(best_px) << ") if " << best->Describe(input.setup) << ".";
   } else {
-    s << "No usual misreading fits either (the other setup or inverted robot poses, translations "
-         "in mm, quaternions as x, y, z, w";
-    if (std::isfinite(best_px)) s << "; best " << Px(best_px);
-    s << "): check that each image's stem matches its row of robot_poses.csv, that the camchain "
-         "is these cameras' calibration and that board.yaml gives the right square size.";
+    s << "No usual misreading fits either (the other setup or inverted robot poses, "
+      << (reach_m > kMaxRobotReachM ? "translations in mm, " : "")
+      << "quaternions as x, y, z, w): check that each image's stem matches its row of "
+         "robot_poses.csv, that the camchain is these cameras' calibration, that board.yaml "
+         "gives the right square size";
+    if (pixels_fit) s << " and that --handeye_robot_sigma_* are the robot's";
+    s << ".";
   }
   s << " (--handeye_max_rms_px 0 writes the solution anyway.)";
   return s.str();

@@ -18,17 +18,22 @@ struct HandEyeReading {
   std::string Describe(HandEyeSetup given) const;  ///< what it would mean; what to change
 };
 
-/// Every reading but the given one (7: each combination of the three mistakes).
+/// Every reading but the given one (7: each combination of the three mistakes), fewest
+/// changes first.
 std::vector<HandEyeReading> AlternativeHandEyeReadings();
+
+/// A robot reporting its flange farther than this (m) from its base is reporting millimetres;
+/// the millimetre reading is tried only then.
+inline constexpr double kMaxRobotReachM = 5.0;
 
 /// The input as the reading takes it (the setup swapped, translations / 1000, quaternions
 /// reordered).
 HandEyeInput ReinterpretHandEyeInput(const HandEyeInput& input, const HandEyeReading& reading);
 
-/// The message of a solution whose median view has `median_px` of residual RMS: which reading
-/// fits (a quick solve of each, HandEyeMedianViewRms) and what to change, or, if none does,
-/// what else to check.
+/// The message of a solution that does not fit (`fit`): which reading fits (a quick solve of
+/// each on the same views, QuickHandEyeFit; the fewest changes that fit, the best of those) and
+/// what to change, or, if none does, what else to check.
 std::string ExplainHandEyeMisfit(const HandEyeInput& input, const HandEyeOptions& options,
-                                 double median_px);
+                                 const HandEyeFit& fit);
 
 }  // namespace dualspec::calib

@@ -148,11 +148,11 @@ class HandEyeProblem {
     return std::move(result_);
   }
 
-  double QuickFitMedianViewRms() {
+  HandEyeFit QuickFit() {
     Prepare();
     Initialize();
     SolveOnce();
-    return MedianViewRms();
+    return MeasureFit();
   }
 
   std::map<std::string, SE3d> BoardPoses() const {
@@ -340,7 +340,7 @@ class HandEyeProblem {
           << " with a usable board view (" << input_.robot_poses.size() << " poses, "
           << input_.views.size() << " images); at least 3 are needed (better 10-20)";
       for (const HandEyeViewReport& r : result_.views)
-        if (!r.used)
+        if (!r.used && !options_.quiet)
           LOG(WARNING) << (r.image_path.empty() ? r.stem : r.image_path) << ": " << r.reason;
       if (wrong_size > 0) {
         why << "; " << wrong_size << " image(s) are not of the camchain's size, e.g. "
@@ -502,6 +502,10 @@ class HandEyeProblem {
         num_residuals_ += 2;
       }
     }
+    if (!problem_->HasParameterBlock(X_.data()))
+      throw HandEyeInputError(
+          "no board corner projects into its camera at the closed-form solution: the robot poses "
+          "and the images do not describe one rig (check the stems, the units and --setup)");
     for (int c = 0; c < kNumCameras; ++c)
       if (cameras_[c] && problem_->HasParameterBlock(intrinsics_[c].data()))
         problem_->SetParameterBlockConstant(intrinsics_[c].data());
@@ -531,6 +535,7 @@ class HandEyeProblem {
     solver_options.gradient_tolerance = 1e-12;
     solver_options.parameter_tolerance = 1e-12;
     solver_options.num_threads = options_.num_threads;
+    if (options_.quiet) solver_options.logging_type = ceres::SILENT;
     ceres::Solver::Summary summary;
     ceres::Solve(solver_options, problem_.get(), &summary);
     if (summary.termination_type == ceres::FAILURE)
@@ -543,8 +548,8 @@ class HandEyeProblem {
     for (int round = 0; round < std::max(1, options_.max_noise_rounds); ++round) {
       SolveOnce();
       // Re-weighting cannot bring a misfit by several times the limit back (CheckFit).
-      if (round == 0 && MedianViewRms() > 4 * options_.max_median_view_rms_px &&
-          options_.max_median_view_rms_px > 0)
+      if (round == 0 && options_.max_median_view_rms_px > 0 &&
+          MeasureFit().median_view_rms_px > 4 * options_.max_median_view_rms_px)
         break;
       if (!options_.estimate_noise) break;
       std::array<double, kNumCameras> sum = {0.0, 0.0};
@@ -572,32 +577,74 @@ class HandEyeProblem {
     }
   }
 
-  /// Median over the views in the problem of their residual RMS (px).
-  double MedianViewRms() const {
-    std::vector<double> rms;
+  static double Median(std::vector<double> values) {
+    if (values.empty()) return 0.0;
+    std::nth_element(values.begin(), values.begin() + values.size() / 2, values.end());
+    return values[values.size() / 2];
+  }
+
+  HandEyeFit MeasureFit() const {
+    constexpr double kInf = std::numeric_limits<double>::infinity();
+    std::vector<double> all, visible, rotation_deg, translation_mm;
     for (const ViewState& view : views_) {
       if (view.camera == 1 && !thermal_in_problem_) continue;
       double sum = 0.0;
-      int n = 0;
+      size_t n = 0;
       for (const Eigen::Vector2d& e : ViewResiduals(view)) {
         if (!e.allFinite()) continue;
         sum += e.squaredNorm();
         ++n;
       }
-      if (n > 0) rms.push_back(std::sqrt(sum / n));
+      const double rms = n > 0 && 10 * n >= 9 * view.pixels.size() ? std::sqrt(sum / n) : kInf;
+      all.push_back(rms);
+      if (view.camera == 0) visible.push_back(rms);
     }
-    if (rms.empty()) return std::numeric_limits<double>::infinity();
-    std::nth_element(rms.begin(), rms.begin() + rms.size() / 2, rms.end());
-    return rms[rms.size() / 2];
+    for (const StemState& stem : stems_) {
+      const auto [angle, distance] =
+          PoseDistance(stem.T_B_E_reported, PoseFromBlock(stem.P.data()));
+      rotation_deg.push_back(angle / kDeg);
+      translation_mm.push_back(distance * 1e3);
+    }
+    HandEyeFit fit;
+    fit.median_view_rms_px = all.empty() ? kInf : Median(all);
+    fit.median_visible_view_rms_px = Median(visible);
+    fit.median_robot_correction_deg = Median(rotation_deg);
+    fit.median_robot_correction_mm = Median(translation_mm);
+    return fit;
   }
 
   /// The median view rather than the RMS: a few bad poses are the robust loss's and the
-  /// per-pose report's business; a misfit of most views is a misread input.
+  /// per-pose report's business; a misfit of most views is a misread input. The robot
+  /// corrections too: with loose robot sigmas the solver moves the poses instead of the pixels.
   void CheckFit() const {
-    const double limit = options_.max_median_view_rms_px;
-    if (!(limit > 0)) return;
-    const double median = MedianViewRms();
-    if (median > limit) throw HandEyeFitError(ExplainHandEyeMisfit(input_, options_, median));
+    if (!(options_.max_median_view_rms_px > 0)) return;
+    const HandEyeFit fit = MeasureFit();
+    if (fit.Fits(options_)) return;
+    if (thermal_in_problem_) {
+      // The visible views alone fit: the thermal camera's calibration is what does not.
+      HandEyeOptions visible = options_;
+      visible.use_thermal = false;
+      visible.estimate_noise = false;
+      visible.quiet = true;
+      visible.max_median_view_rms_px = 0.0;
+      bool visible_fits = false;
+      try {
+        visible_fits = HandEyeProblem(input_, visible).QuickFit().Fits(options_);
+      } catch (const HandEyeInputError&) {
+      }
+      if (visible_fits) {
+        std::ostringstream s;
+        s.setf(std::ios::fixed);
+        s.precision(2);
+        s << "the thermal views do not fit: the median view is off by " << fit.median_view_rms_px
+          << " px with them, while the visible views alone fit. The camchain's T_C1_C0 or "
+             "thermal intrinsics do not match this rig: recalibrate the pair, or refine T_C1_C0 "
+             "here with --handeye_refine_extrinsic (or leave the thermal views out with "
+             "--handeye_thermal=false). (--handeye_max_rms_px 0 writes the solution anyway.)";
+        throw HandEyeFitError(s.str());
+      }
+    }
+    throw HandEyeFitError(ExplainHandEyeMisfit(input_, options_, fit));
   }
 
   void ComputeCovariance() {
@@ -857,6 +904,11 @@ class HandEyeProblem {
       report.robot_correction_mm = distance * 1e3;
       report.rms_px = stem_count[s] > 0 ? std::sqrt(stem_sum[s] / stem_count[s]) : 0.0;
     }
+    if (stems_.size() < 5)
+      result_.warnings.push_back(
+          "only " + std::to_string(stems_.size()) +
+          " poses: a wrong --setup or inverted robot poses can fit so few as well as the right "
+          "ones; 10-20 poses turning the flange about different axes tell them apart");
     // Poses whose robot correction is far beyond the prior: the robot report (or the stem) is
     // suspect.
     for (const HandEyePoseReport& report : result_.poses) {
@@ -1008,8 +1060,14 @@ HandEyeResult SolveHandEye(const HandEyeInput& input, const HandEyeOptions& opti
   return HandEyeProblem(input, options).Run();
 }
 
-double HandEyeMedianViewRms(const HandEyeInput& input, const HandEyeOptions& options) {
-  return HandEyeProblem(input, options).QuickFitMedianViewRms();
+HandEyeFit QuickHandEyeFit(const HandEyeInput& input, const HandEyeOptions& options) {
+  return HandEyeProblem(input, options).QuickFit();
+}
+
+bool HandEyeFit::Fits(const HandEyeOptions& options) const {
+  return median_view_rms_px <= options.max_median_view_rms_px &&
+         median_robot_correction_deg <= std::max(1.0, 10 * options.robot_rotation_sigma_deg) &&
+         median_robot_correction_mm <= std::max(10.0, 10 * options.robot_translation_sigma_mm);
 }
 
 std::map<std::string, SE3d> EstimateBoardPoses(const HandEyeInput& input,

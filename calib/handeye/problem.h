@@ -120,10 +120,27 @@ struct HandEyeOptions {
   int max_iterations = 100;
   int num_threads = 1;
   bool verbose = false;
-  /// A solution whose median view has a larger residual RMS (px) does not fit its input: it is
-  /// refused with HandEyeFitError, which names the misreading of the input that fits when one
-  /// does (fit_check.h). Real sets fit to 0.1-0.5 px. 0: not checked.
+  /// A solution whose median view has a larger residual RMS (px), or whose median robot
+  /// correction is implausible (HandEyeFit::Fits), does not fit its input: it is refused with
+  /// HandEyeFitError, which names the misreading of the input that fits when one does
+  /// (fit_check.h). Real sets fit to 0.1-0.5 px. 0: not checked.
   double max_median_view_rms_px = 5.0;
+  /// No log output (the quick solves of fit_check.h).
+  bool quiet = false;
+};
+
+/// How well a solution fits its input. Per view the RMS of its corners' residuals, a view with
+/// fewer than 90% of its corners projectable counting as infinitely off (a "fit" that leaves views
+/// out is none); medians over the views in the solve, over the visible ones, and of the robot
+/// corrections (estimated minus reported T_B_E) over the poses.
+struct HandEyeFit {
+  double median_view_rms_px = 0.0;
+  double median_visible_view_rms_px = 0.0;  ///< camera 0's views (0: none)
+  double median_robot_correction_deg = 0.0;
+  double median_robot_correction_mm = 0.0;
+  /// Views within max_median_view_rms_px, and robot corrections within max(1 deg, 10 sigma) and
+  /// max(10 mm, 10 sigma): no robot's report is off by that much.
+  bool Fits(const HandEyeOptions& options) const;
 };
 
 /// The solution does not fit the images (HandEyeOptions::max_median_view_rms_px); what() says
@@ -221,10 +238,9 @@ struct HandEyeResult {
 /// not fit the images.
 HandEyeResult SolveHandEye(const HandEyeInput& input, const HandEyeOptions& options);
 
-/// The median over the used views of their residual RMS (px) after the closed form and one
-/// solve (no noise estimation, no covariance, no fit check): how well an input can fit at all.
-/// Throws HandEyeInputError as SolveHandEye.
-double HandEyeMedianViewRms(const HandEyeInput& input, const HandEyeOptions& options);
+/// The fit after the closed form and one solve (no noise estimation, no covariance, no fit
+/// check): how well an input can fit at all. Throws HandEyeInputError as SolveHandEye.
+HandEyeFit QuickHandEyeFit(const HandEyeInput& input, const HandEyeOptions& options);
 
 /// The closed-form hand-eye step alone from board poses: PnP of every usable view (camera 0, or
 /// camera 1 through T_C1_C0), then per stem T_C0_K. For tests and comparisons.

@@ -1,9 +1,10 @@
 // The rendezvous dataset, ASL/EuRoC layout (docs/formats.md, "Rendezvous dataset"):
 //
-//   DS/sensors.yaml                            IMU noise, T_imu_cam and VO noise per camera,
-//   gravity DS/imu0/data.csv                           required DS/vo0/data.csv, DS/vo1/data.csv
-//   optional (a missing or empty stream = blinded sensor) DS/state_groundtruth_estimate0/data.csv
-//   optional DS/cam0/data.csv (+ data/<file>), cam1     optional image lists
+//   DS/sensors.yaml                          IMU noise, T_imu_cam and VO noise per camera, gravity
+//   DS/imu0/data.csv                         IMU; DS/vo0, DS/vo1/data.csv: VO (any stream may be
+//                                            missing or empty: a blinded or powered-down sensor)
+//   DS/state_groundtruth_estimate0/data.csv  optional ground truth
+//   DS/cam0/data.csv (+ data/<file>), cam1   optional image lists (listed files may be missing)
 //
 // Every reader checks each row (field count, strict numbers, NaN/inf, unit quaternions, strictly
 // increasing timestamps) and throws InputError with file:line; nothing is dropped silently.

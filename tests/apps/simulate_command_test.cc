@@ -142,10 +142,12 @@ TEST(SimulateCommandTest, BadFlagsExitNonZeroAndWriteNothing) {
     EXPECT_TRUE(Contains(run.output, message)) << file << "\n" << run.output;
     EXPECT_FALSE(fs::exists(dir / "ds")) << file;
   }
-  { std::ofstream(dir / "good.flags") << "--scenario=nominal\n  --duration=20\n"; }
+  // --undefok where the file is named reaches the flags inside it, as in gflags.
+  { std::ofstream(dir / "good.flags") << "--scenario=nominal\n  --duration=20\n--other_tool=1\n"; }
   {
     const ToolRun run = RunTool(
-        "simulate --flagfile='" + (dir / "good.flags").string() + "' " + out, dir / "log_good");
+        "simulate --undefok=other_tool --flagfile='" + (dir / "good.flags").string() + "' " + out,
+        dir / "log_good");
     EXPECT_EQ(run.exit_code, 0) << run.output;
     EXPECT_TRUE(fs::exists(dir / "ds" / "imu0" / "data.csv"));
     fs::remove_all(dir / "ds");

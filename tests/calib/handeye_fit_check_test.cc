@@ -1,7 +1,8 @@
 // A hand-eye input prepared the wrong way (the other setup or inverted poses, millimetres,
 // quaternions as x, y, z, w, and their combinations) is refused with a message naming the
-// mistake; a set with a few bad poses is not; a shuffled set is refused without a false
-// diagnosis.
+// mistake, with loose robot sigmas too; a set with a few bad poses is not; a shuffled set, a wrong
+// square size and a wrong T_C1_C0 are refused without blaming the robot file; 3-4 poses never
+// crash.
 #include "calib/handeye/fit_check.h"
 
 #include <gtest/gtest.h>
@@ -96,6 +97,66 @@ TEST(HandEyeFitCheck, ShuffledPosesAreRefusedWithoutAFalseDiagnosis) {
   const std::string message = FitErrorOf(input);
   EXPECT_NE(message.find("No usual misreading fits"), std::string::npos) << message;
   EXPECT_NE(message.find("stem matches its row"), std::string::npos) << message;
+}
+
+TEST(HandEyeFitCheck, OtherCausesAreNotBlamedOnTheRobotFile) {
+  // A wrong square size: the camera translations scale, the robot's do not.
+  {
+    const HandEyeSimulation sim = DefaultHandEyeSimulation(HandEyeSetup::kEyeInHand, 10, 7, 0);
+    std::mt19937_64 rng(3);
+    HandEyeInput input = SyntheticHandEyeInput(sim, SampleHandEyePoses(sim), 0.2, &rng);
+    for (HandEyeView& view : input.views)
+      for (Eigen::Vector3d& p : view.points_K) p *= 2.0;  // board.yaml says 80 mm, it is 40 mm
+    const std::string message = FitErrorOf(input);
+    EXPECT_NE(message.find("No usual misreading fits"), std::string::npos) << message;
+    EXPECT_NE(message.find("square size"), std::string::npos) << message;
+  }
+  // The camchain's T_C1_C0 3 cm off: the visible views fit, the thermal ones do not.
+  {
+    HandEyeInput input = GoodInput(HandEyeSetup::kEyeInHand, 160);
+    input.rig.T_Ci_C0[1] =
+        SE3d(input.rig.T_Ci_C0[1].rotation(),
+             Eigen::Vector3d(input.rig.T_Ci_C0[1].translation() + Eigen::Vector3d(0.03, 0, 0)));
+    const std::string message = FitErrorOf(input);
+    EXPECT_NE(message.find("the thermal views do not fit"), std::string::npos) << message;
+    EXPECT_NE(message.find("--handeye_refine_extrinsic"), std::string::npos) << message;
+  }
+}
+
+TEST(HandEyeFitCheck, LooseRobotSigmasDoNotHideAMisreading) {
+  // With loose robot sigmas the solver moves the poses instead of the pixels.
+  const HandEyeInput bad =
+      MakeMistakes(GoodInput(HandEyeSetup::kEyeInHand, 0), {true, false, false});
+  HandEyeOptions loose;
+  loose.robot_rotation_sigma_deg = 0.1;
+  loose.robot_translation_sigma_mm = 1.0;
+  const std::string message = FitErrorOf(bad, loose);
+  EXPECT_NE(message.find("does not fit the images"), std::string::npos) << message;
+  EXPECT_NE(message.find("the setup is eye_to_hand"), std::string::npos) << message;
+}
+
+TEST(HandEyeFitCheck, FewPosesGiveAnErrorOrAWarningNeverACrash) {
+  for (int poses : {3, 4}) {
+    for (uint64_t seed : {5, 6, 7}) {
+      SCOPED_TRACE(std::to_string(poses) + " poses, seed " + std::to_string(seed));
+      const HandEyeSimulation sim =
+          DefaultHandEyeSimulation(HandEyeSetup::kEyeInHand, poses, seed, 0);
+      std::mt19937_64 rng(seed);
+      const HandEyeInput good = SyntheticHandEyeInput(sim, SampleHandEyePoses(sim), 0.2, &rng);
+      for (const HandEyeReading& mistakes : AlternativeHandEyeReadings()) {
+        try {
+          const HandEyeResult result = SolveHandEye(MakeMistakes(good, mistakes), {});
+          // Accepted: only where so few poses cannot tell, and then said.
+          bool warned = false;
+          for (const std::string& w : result.warnings)
+            warned = warned || w.find("poses: a wrong --setup") != std::string::npos;
+          EXPECT_TRUE(warned);
+        } catch (const HandEyeInputError&) {
+          // refused with a message: fine
+        }
+      }
+    }
+  }
 }
 
 TEST(HandEyeFitCheck, ZeroLimitWritesTheSolutionAnyway) {
