@@ -15,6 +15,7 @@
 #include <stdexcept>
 
 #include "estimation/io/atomic_file.h"
+#include "estimation/io/numbers.h"
 #include "estimation/io/report_script.h"
 #include "estimation/models/geometry/so3.h"
 
@@ -23,12 +24,6 @@ namespace {
 
 constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
 const char* const kCameraLabel[2] = {"visible", "thermal"};
-
-std::string Fixed(double value, int digits) {
-  std::ostringstream s;
-  s << std::fixed << std::setprecision(digits) << value;
-  return s.str();
-}
 
 std::vector<double> ToVector(const Eigen::MatrixXd& m) {
   // Row-major, as the YAML lists are read back.
@@ -270,8 +265,9 @@ std::string ResidualsCsv(const CalibrationResult& result) {
   for (const ImageReport& image : result.images) {
     out << CsvField(image.stem) << "," << kCameraLabel[image.camera] << ","
         << CsvField(image.image_path) << "," << ImageStatus(image) << "," << CsvField(image.reason)
-        << "," << image.num_corners << "," << image.num_inliers << "," << Fixed(image.coverage, 3)
-        << "," << (image.found && image.rms_px > 0.0 ? Fixed(image.rms_px, 4) : "") << ","
+        << "," << image.num_corners << "," << image.num_inliers << ","
+        << io::FormatFixed(image.coverage, 3) << ","
+        << (image.found && image.rms_px > 0.0 ? io::FormatFixed(image.rms_px, 4) : "") << ","
         << (image.flipped_180 ? 1 : 0) << "\n";
   }
   return out.str();
@@ -431,25 +427,29 @@ std::string SummarizeCalibration(const CalibrationResult& result) {
     if (camera.calibrated) {
       const Eigen::VectorXd& p = camera.intrinsics.params;
       const Eigen::VectorXd& s = camera.sigma;
-      out << "; RMS " << Fixed(camera.rms_px, 3) << " px, " << camera.num_outliers
-          << " outlier corners\n  fx " << Fixed(p[0], 2) << " +- " << Fixed(s[0], 2) << ", fy "
-          << Fixed(p[1], 2) << " +- " << Fixed(s[1], 2) << ", cx " << Fixed(p[2], 2) << " +- "
-          << Fixed(s[2], 2) << ", cy " << Fixed(p[3], 2) << " +- " << Fixed(s[3], 2) << " px";
+      out << "; RMS " << io::FormatFixed(camera.rms_px, 3) << " px, " << camera.num_outliers
+          << " outlier corners\n  fx " << io::FormatFixed(p[0], 2) << " +- "
+          << io::FormatFixed(s[0], 2) << ", fy " << io::FormatFixed(p[1], 2) << " +- "
+          << io::FormatFixed(s[1], 2) << ", cx " << io::FormatFixed(p[2], 2) << " +- "
+          << io::FormatFixed(s[2], 2) << ", cy " << io::FormatFixed(p[3], 2) << " +- "
+          << io::FormatFixed(s[3], 2) << " px";
     }
     out << "\n";
   }
   if (result.has_extrinsic) {
     const Eigen::Vector3d phi = LogQuaternion(result.T_C1_C0.rotation()) * kRadToDeg;
     const Eigen::Vector3d& t = result.T_C1_C0.translation();
-    out << "T_C1_C0 (" << result.num_pairs_used << " pairs): rotation [" << Fixed(phi.x(), 3)
-        << ", " << Fixed(phi.y(), 3) << ", " << Fixed(phi.z(), 3) << "] deg +- ["
-        << Fixed(result.rotation_sigma_deg.x(), 3) << ", "
-        << Fixed(result.rotation_sigma_deg.y(), 3) << ", "
-        << Fixed(result.rotation_sigma_deg.z(), 3) << "], translation [" << Fixed(t.x() * 1000, 2)
-        << ", " << Fixed(t.y() * 1000, 2) << ", " << Fixed(t.z() * 1000, 2) << "] mm +- ["
-        << Fixed(result.translation_sigma_mm.x(), 2) << ", "
-        << Fixed(result.translation_sigma_mm.y(), 2) << ", "
-        << Fixed(result.translation_sigma_mm.z(), 2) << "]\n";
+    out << "T_C1_C0 (" << result.num_pairs_used << " pairs): rotation ["
+        << io::FormatFixed(phi.x(), 3) << ", " << io::FormatFixed(phi.y(), 3) << ", "
+        << io::FormatFixed(phi.z(), 3) << "] deg +- ["
+        << io::FormatFixed(result.rotation_sigma_deg.x(), 3) << ", "
+        << io::FormatFixed(result.rotation_sigma_deg.y(), 3) << ", "
+        << io::FormatFixed(result.rotation_sigma_deg.z(), 3) << "], translation ["
+        << io::FormatFixed(t.x() * 1000, 2) << ", " << io::FormatFixed(t.y() * 1000, 2) << ", "
+        << io::FormatFixed(t.z() * 1000, 2) << "] mm +- ["
+        << io::FormatFixed(result.translation_sigma_mm.x(), 2) << ", "
+        << io::FormatFixed(result.translation_sigma_mm.y(), 2) << ", "
+        << io::FormatFixed(result.translation_sigma_mm.z(), 2) << "]\n";
   }
   for (const std::string& warning : result.warnings) out << "warning: " << warning << "\n";
   return out.str();

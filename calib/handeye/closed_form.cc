@@ -5,6 +5,7 @@
 #include <cmath>
 #include <sstream>
 
+#include "estimation/io/numbers.h"
 #include "estimation/models/geometry/so3.h"
 
 namespace dualspec::calib {
@@ -13,16 +14,9 @@ namespace {
 constexpr double kPi = 3.14159265358979323846;
 constexpr double kDeg = kPi / 180.0;
 
-std::string Fixed(double value, int decimals = 1) {
-  std::ostringstream s;
-  s.setf(std::ios::fixed);
-  s.precision(decimals);
-  s << value;
-  return s.str();
-}
-
 std::string AxisText(const Eigen::Vector3d& axis) {
-  return "[" + Fixed(axis.x(), 2) + ", " + Fixed(axis.y(), 2) + ", " + Fixed(axis.z(), 2) + "]";
+  return "[" + io::FormatFixed(axis.x(), 2) + ", " + io::FormatFixed(axis.y(), 2) + ", " +
+         io::FormatFixed(axis.z(), 2) + "]";
 }
 
 /// A unit vector perpendicular to `axis`.
@@ -43,8 +37,8 @@ std::string MotionPairReport::Summary() const {
     s << (num_small_rotation > 0 ? "; " : " (") << num_near_half_turn
       << " dropped: near a half turn";
   if (num_small_rotation > 0 || num_near_half_turn > 0) s << ")";
-  s << "; largest rotation " << Fixed(max_rotation_deg) << " deg, axes span "
-    << Fixed(axis_spread_deg) << " deg";
+  s << "; largest rotation " << io::FormatFixed(max_rotation_deg, 1) << " deg, axes span "
+    << io::FormatFixed(axis_spread_deg, 1) << " deg";
   return s.str();
 }
 
@@ -86,8 +80,9 @@ std::vector<std::pair<int, int>> SelectMotionPairs(const std::vector<SE3d>& T_W_
   if (r.max_rotation_deg < options.min_max_rotation_deg || pairs.size() < 2) {
     throw HandEyeInputError(
         "too little rotation between the robot poses: the largest relative rotation of the " +
-        hand + " is " + Fixed(r.max_rotation_deg, 2) + " deg (" + std::to_string(pairs.size()) +
-        " pairs rotate by at least " + Fixed(options.min_pair_rotation_deg) +
+        hand + " is " + io::FormatFixed(r.max_rotation_deg, 2) + " deg (" +
+        std::to_string(pairs.size()) + " pairs rotate by at least " +
+        io::FormatFixed(options.min_pair_rotation_deg, 1) +
         " deg, 2 needed); add poses that turn the " + hand +
         " by 15-45 degrees about at least two different axes");
   }
@@ -102,7 +97,8 @@ std::vector<std::pair<int, int>> SelectMotionPairs(const std::vector<SE3d>& T_W_
     throw HandEyeInputError(
         "all robot motions rotate the " + hand + " about (nearly) the same axis " +
         AxisText(axes.front()) + " in " + hand + " coordinates (axes span " +
-        Fixed(r.axis_spread_deg, 2) + " deg, at least " + Fixed(options.min_axis_angle_deg) +
+        io::FormatFixed(r.axis_spread_deg, 2) + " deg, at least " +
+        io::FormatFixed(options.min_axis_angle_deg, 1) +
         " needed): the rotation about that axis and the offset along it cannot be determined. "
         "Add poses rotated by 15-45 degrees about a perpendicular axis, e.g. " +
         AxisText(other));

@@ -8,16 +8,10 @@
 #include <optional>
 #include <sstream>
 
+#include "estimation/io/numbers.h"
+
 namespace dualspec::calib {
 namespace {
-
-std::string Fixed(double value, int decimals) {
-  std::ostringstream s;
-  s.setf(std::ios::fixed);
-  s.precision(decimals);
-  s << value;
-  return s.str();
-}
 
 std::string Px(double value) {
   std::ostringstream s;
@@ -89,9 +83,10 @@ std::string ExplainHandEyeMisfit(const HandEyeInput& input, const HandEyeOptions
   const bool pixels_fit = fit.median_view_rms_px <= options.max_median_view_rms_px;
   s << "the solution does not fit the images: ";
   if (pixels_fit) {
-    s << "it moves the median robot pose by " << Fixed(fit.median_robot_correction_deg, 2)
-      << " deg / " << Fixed(fit.median_robot_correction_mm, 1) << " mm (at most "
-      << Fixed(robot_deg, 1) << " deg / " << Fixed(robot_mm, 1) << " mm expected of any robot). ";
+    s << "it moves the median robot pose by " << io::FormatFixed(fit.median_robot_correction_deg, 2)
+      << " deg / " << io::FormatFixed(fit.median_robot_correction_mm, 1) << " mm (at most "
+      << io::FormatFixed(robot_deg, 1) << " deg / " << io::FormatFixed(robot_mm, 1)
+      << " mm expected of any robot). ";
   } else {
     s << "the median view is off by " << Px(fit.median_view_rms_px) << " RMS (at most "
       << Px(options.max_median_view_rms_px) << " expected; real sets fit to 0.1-0.5 px). ";

@@ -25,6 +25,7 @@
 #include "calib/handeye/residuals.h"
 #include "calib/handeye/turned_views.h"
 #include "estimation/io/error.h"
+#include "estimation/io/numbers.h"
 #include "estimation/models/camera/camera.h"
 #include "estimation/models/geometry/so3.h"
 #include "estimation/models/sparse_jacobian.h"
@@ -92,14 +93,6 @@ Eigen::Matrix<double, 6, 1> Difference(const SE3d& a, const SE3d& b) {
 SE3d Perturb(const SE3d& a, const Eigen::Matrix<double, 6, 1>& d) {
   return SE3d(a.rotation() * ExpQuaternion(Eigen::Vector3d(d.head<3>())),
               Eigen::Vector3d(a.translation() + d.tail<3>()));
-}
-
-std::string Fixed(double value, int decimals) {
-  std::ostringstream s;
-  s.setf(std::ios::fixed);
-  s.precision(decimals);
-  s << value;
-  return s.str();
 }
 
 struct ViewState {
@@ -917,8 +910,8 @@ class HandEyeProblem {
           report.robot_correction_mm > 5 * std::sqrt(3.0) * options_.robot_translation_sigma_mm) {
         result_.warnings.push_back(
             "pose '" + report.stem + "': the solution moves the robot's pose by " +
-            Fixed(report.robot_correction_deg, 3) + " deg / " +
-            Fixed(report.robot_correction_mm, 2) +
+            io::FormatFixed(report.robot_correction_deg, 3) + " deg / " +
+            io::FormatFixed(report.robot_correction_mm, 2) +
             " mm, far beyond its sigmas: check this pose (or raise --handeye_robot_sigma_*)");
       }
     }
@@ -1082,25 +1075,28 @@ std::string SummarizeHandEye(const HandEyeResult& r) {
   const std::string H = r.hand_frame(), W = r.world_frame();
   const auto line = [&](const std::string& name, const TransformEstimate& t) {
     const Eigen::Vector3d p = t.T.translation() * 1e3;
-    s << "  " << name << ": p = [" << Fixed(p.x(), 2) << ", " << Fixed(p.y(), 2) << ", "
-      << Fixed(p.z(), 2) << "] mm, rotation "
-      << Fixed(LogQuaternion(t.T.rotation()).norm() / kDeg, 3) << " deg; 1-sigma rotation ["
-      << Fixed(t.rotation_sigma_deg.x(), 4) << ", " << Fixed(t.rotation_sigma_deg.y(), 4) << ", "
-      << Fixed(t.rotation_sigma_deg.z(), 4) << "] deg, translation ["
-      << Fixed(t.translation_sigma_mm.x(), 3) << ", " << Fixed(t.translation_sigma_mm.y(), 3)
-      << ", " << Fixed(t.translation_sigma_mm.z(), 3) << "] mm\n";
+    s << "  " << name << ": p = [" << io::FormatFixed(p.x(), 2) << ", " << io::FormatFixed(p.y(), 2)
+      << ", " << io::FormatFixed(p.z(), 2) << "] mm, rotation "
+      << io::FormatFixed(LogQuaternion(t.T.rotation()).norm() / kDeg, 3)
+      << " deg; 1-sigma rotation [" << io::FormatFixed(t.rotation_sigma_deg.x(), 4) << ", "
+      << io::FormatFixed(t.rotation_sigma_deg.y(), 4) << ", "
+      << io::FormatFixed(t.rotation_sigma_deg.z(), 4) << "] deg, translation ["
+      << io::FormatFixed(t.translation_sigma_mm.x(), 3) << ", "
+      << io::FormatFixed(t.translation_sigma_mm.y(), 3) << ", "
+      << io::FormatFixed(t.translation_sigma_mm.z(), 3) << "] mm\n";
   };
   s << "hand-eye (" << ToString(r.setup) << "): " << r.num_poses_used << " poses; "
     << r.pairs.Summary() << "\n";
   line("T_" + H + "_C0", r.camera0);
   if (r.has_camera1) line("T_" + H + "_C1", r.camera1);
   line("T_" + W + "_K", r.board);
-  s << "  residual RMS: camera 0 " << Fixed(r.rms_px[0], 3) << " px (" << r.num_points[0]
+  s << "  residual RMS: camera 0 " << io::FormatFixed(r.rms_px[0], 3) << " px (" << r.num_points[0]
     << " points)";
   if (r.num_points[1] > 0)
-    s << ", camera 1 " << Fixed(r.rms_px[1], 3) << " px (" << r.num_points[1] << " points)";
-  s << "; robot corrections RMS " << Fixed(r.robot_rotation_rms_deg, 4) << " deg / "
-    << Fixed(r.robot_translation_rms_mm, 3) << " mm\n";
+    s << ", camera 1 " << io::FormatFixed(r.rms_px[1], 3) << " px (" << r.num_points[1]
+      << " points)";
+  s << "; robot corrections RMS " << io::FormatFixed(r.robot_rotation_rms_deg, 4) << " deg / "
+    << io::FormatFixed(r.robot_translation_rms_mm, 3) << " mm\n";
   if (r.considered.empty()) {
     s << "  sigmas take the camchain's calibration as exact (no covariance for what is held)\n";
   } else {

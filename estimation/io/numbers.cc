@@ -1,5 +1,7 @@
 #include "estimation/io/numbers.h"
 
+#include <sstream>
+
 #include <charconv>
 #include <cmath>
 #include <limits>
@@ -105,6 +107,14 @@ std::string DescribeParseFailure(ParseStatus status, std::string_view text, cons
       return quoted + " is out of range";
   }
   return quoted + " cannot be parsed";
+}
+
+std::string FormatFixed(double value, int decimals) {
+  std::ostringstream s;
+  s.setf(std::ios::fixed);
+  s.precision(decimals);
+  s << value;
+  return s.str();
 }
 
 std::string FormatDouble(double value) {

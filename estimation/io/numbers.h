@@ -33,6 +33,8 @@ std::string DescribeParseFailure(ParseStatus status, std::string_view text,
 
 /// Shortest text that parses back to exactly `value` (e.g. "0.1", "1e-05", "100").
 std::string FormatDouble(double value);
+/// `value` with `decimals` digits after the point, for messages and reports ("0.44").
+std::string FormatFixed(double value, int decimals);
 /// Like FormatDouble, but always with a '.' and a signed exponent ("100.0", "1.0e-05"), which
 /// YAML 1.1 readers (PyYAML, hence Kalibr) need in order to see a float and not a string.
 std::string FormatYamlDouble(double value);
