@@ -695,7 +695,11 @@ class HandEyeProblem {
   /// estimated together and correlated); without, the blocks are taken as independent.
   void AddCalibrationUncertainty(const Mat6& Gx, const Mat6& Gz, const Mat6& Ge) {
     const CalibrationUncertainty& u = input_.calibration_uncertainty;
-    const bool joint = u.joint.size() > 0;
+    // The joint covariance is laid out over both cameras' intrinsics and T_C1_C0.
+    const bool joint = u.joint.size() > 0 && u.intrinsics[0].size() > 0 &&
+                       u.intrinsics[1].size() > 0 && u.T_C1_C0 &&
+                       u.joint.rows() == u.intrinsics[0].rows() + u.intrinsics[1].rows() + 6 &&
+                       u.joint.cols() == u.joint.rows();
     std::vector<ConsideredBlock> considered;
     for (int c = 0; c < kNumCameras; ++c) {
       if (u.intrinsics[c].size() == 0 || !problem_->HasParameterBlock(intrinsics_[c].data()))

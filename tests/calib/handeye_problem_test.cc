@@ -342,6 +342,7 @@ TEST(HandEyeProblem, SigmasIncludeTheCamchainsCrossCovariances) {
 
   constexpr int kSeeds = 20;
   std::array<double, 2> sum_joint = {0.0, 0.0}, sum_blocks = {0.0, 0.0};
+  double sum_unlinked = 0.0;  // T_E_C1 without thermal views: X * T_C1_C0^-1, correlated
   int n = 0;
   for (uint64_t seed = 1; seed <= kSeeds; ++seed) {
     const HandEyeSimulation sim =
@@ -360,13 +361,16 @@ TEST(HandEyeProblem, SigmasIncludeTheCamchainsCrossCovariances) {
     u.T_C1_C0 = calibration.extrinsic_covariance;
     u.joint = joint;
     const HandEyeResult with_joint = SolveHandEye(input, {});
-    EXPECT_EQ(with_joint.considered,
-              (std::vector<std::string>{"cam0 intrinsics", "cam1 intrinsics", "T_C1_C0",
-                                        "their correlations"}));
+    EXPECT_EQ(with_joint.considered, (std::vector<std::string>{"cam0 intrinsics", "cam1 intrinsics",
+                                                               "T_C1_C0", "their correlations"}));
+    HandEyeOptions visible_only;
+    visible_only.use_thermal = false;
+    const HandEyeResult unlinked = SolveHandEye(input, visible_only);
     u.joint.resize(0, 0);
     const HandEyeResult with_blocks = SolveHandEye(input, {});
     EXPECT_LT(PoseDistance(with_joint.camera0.T, with_blocks.camera0.T).second, 1e-12);
     const SE3d T_E_C1_true = sim.X * T_C1_C0_true.inverse();
+    sum_unlinked += NormalizedError(unlinked.camera1, T_E_C1_true).squaredNorm();
     for (int k = 0; k < 2; ++k) {
       const SE3d& truth = k == 0 ? sim.X : T_E_C1_true;
       sum_joint[k] +=
@@ -385,6 +389,11 @@ TEST(HandEyeProblem, SigmasIncludeTheCamchainsCrossCovariances) {
     EXPECT_GE(rms_joint, 0.7) << k;
     EXPECT_LE(rms_joint, 1.4) << k;
   }
+  const double rms_unlinked = std::sqrt(sum_unlinked / n);
+  std::cout << "T_E_C1 without thermal views, RMS(error/sigma) with the joint covariance: "
+            << rms_unlinked << "\n";
+  EXPECT_GE(rms_unlinked, 0.7);
+  EXPECT_LE(rms_unlinked, 1.4);
 }
 
 /// T_E_C0 of the best of OpenCV's five cv::calibrateHandEye methods (rotation and translation
