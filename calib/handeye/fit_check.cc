@@ -13,13 +13,7 @@
 namespace dualspec::calib {
 namespace {
 
-std::string Px(double value) {
-  std::ostringstream s;
-  s.setf(std::ios::fixed);
-  s.precision(value < 10 ? 2 : 1);
-  s << value;
-  return s.str() + " px";
-}
+std::string Px(double value) { return io::FormatFixed(value, value < 10 ? 2 : 1) + " px"; }
 
 int NumChanges(const HandEyeReading& r) { return r.other_setup + r.millimetres + r.xyzw; }
 
@@ -78,8 +72,8 @@ HandEyeInput ReinterpretHandEyeInput(const HandEyeInput& input, const HandEyeRea
 std::string ExplainHandEyeMisfit(const HandEyeInput& input, const HandEyeOptions& options,
                                  const HandEyeFit& fit) {
   std::ostringstream s;
-  const double robot_deg = std::max(1.0, 10 * options.robot_rotation_sigma_deg);
-  const double robot_mm = std::max(10.0, 10 * options.robot_translation_sigma_mm);
+  const double robot_deg = HandEyeFit::MaxRobotCorrectionDeg(options);
+  const double robot_mm = HandEyeFit::MaxRobotCorrectionMm(options);
   const bool pixels_fit = fit.median_view_rms_px <= options.max_median_view_rms_px;
   s << "the solution does not fit the images: ";
   if (pixels_fit) {
@@ -100,24 +94,23 @@ std::string ExplainHandEyeMisfit(const HandEyeInput& input, const HandEyeOptions
   double reach_m = 0.0;
   for (const io::RobotPose& pose : input.robot_poses)
     reach_m = std::max(reach_m, pose.T_B_E.translation().norm());
-  // The fewest changes that fit, the best of those: with few poses more than one may.
+  // The fewest changes that fit, the best of those: with few poses more than one may. The
+  // readings come fewest changes first, so the search ends at the first group with a fit.
   std::optional<HandEyeReading> best;
   double best_px = std::numeric_limits<double>::infinity();
-  for (int changes = 1; changes <= 3 && !best; ++changes) {
-    for (const HandEyeReading& reading : AlternativeHandEyeReadings()) {
-      if (NumChanges(reading) != changes) continue;
-      if (reading.millimetres && reach_m <= kMaxRobotReachM) continue;
-      HandEyeFit candidate;
-      try {
-        candidate = QuickHandEyeFit(ReinterpretHandEyeInput(input, reading), quick);
-      } catch (const HandEyeInputError&) {
-        continue;  // this reading is not even solvable (e.g. degenerate): not the one
-      }
-      if (!candidate.Fits(options) || candidate.median_view_rms_px >= best_px) continue;
-      if (!pixels_fit && candidate.median_view_rms_px > 0.2 * fit.median_view_rms_px) continue;
-      best = reading;
-      best_px = candidate.median_view_rms_px;
+  for (const HandEyeReading& reading : AlternativeHandEyeReadings()) {
+    if (best && NumChanges(reading) > NumChanges(*best)) break;
+    if (reading.millimetres && reach_m <= kMaxRobotReachM) continue;
+    HandEyeFit candidate;
+    try {
+      candidate = QuickHandEyeFit(ReinterpretHandEyeInput(input, reading), quick);
+    } catch (const HandEyeInputError&) {
+      continue;  // this reading is not even solvable (e.g. degenerate): not the one
     }
+    if (!candidate.Fits(options) || candidate.median_view_rms_px >= best_px) continue;
+    if (!pixels_fit && candidate.median_view_rms_px > 0.2 * fit.median_view_rms_px) continue;
+    best = reading;
+    best_px = candidate.median_view_rms_px;
   }
   if (best) {
     s << "It fits (" << Px(best_px) << ") if " << best->Describe(input.setup) << ".";

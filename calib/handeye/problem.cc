@@ -578,7 +578,7 @@ class HandEyeProblem {
 
   HandEyeFit MeasureFit() const {
     constexpr double kInf = std::numeric_limits<double>::infinity();
-    std::vector<double> all, visible, rotation_deg, translation_mm;
+    std::vector<double> all, rotation_deg, translation_mm;
     for (const ViewState& view : views_) {
       if (view.camera == 1 && !thermal_in_problem_) continue;
       double sum = 0.0;
@@ -590,7 +590,6 @@ class HandEyeProblem {
       }
       const double rms = n > 0 && 10 * n >= 9 * view.pixels.size() ? std::sqrt(sum / n) : kInf;
       all.push_back(rms);
-      if (view.camera == 0) visible.push_back(rms);
     }
     for (const StemState& stem : stems_) {
       const auto [angle, distance] =
@@ -600,7 +599,6 @@ class HandEyeProblem {
     }
     HandEyeFit fit;
     fit.median_view_rms_px = all.empty() ? kInf : Median(all);
-    fit.median_visible_view_rms_px = Median(visible);
     fit.median_robot_correction_deg = Median(rotation_deg);
     fit.median_robot_correction_mm = Median(translation_mm);
     return fit;
@@ -626,15 +624,13 @@ class HandEyeProblem {
       } catch (const HandEyeInputError&) {
       }
       if (visible_fits) {
-        std::ostringstream s;
-        s.setf(std::ios::fixed);
-        s.precision(2);
-        s << "the thermal views do not fit: the median view is off by " << fit.median_view_rms_px
-          << " px with them, while the visible views alone fit. The camchain's T_C1_C0 or "
-             "thermal intrinsics do not match this rig: recalibrate the pair, or refine T_C1_C0 "
-             "here with --handeye_refine_extrinsic (or leave the thermal views out with "
-             "--handeye_thermal=false). (--handeye_max_rms_px 0 writes the solution anyway.)";
-        throw HandEyeFitError(s.str());
+        throw HandEyeFitError(
+            "the thermal views do not fit: the median view is off by " +
+            io::FormatFixed(fit.median_view_rms_px, 2) +
+            " px with them, while the visible views alone fit. The camchain's T_C1_C0 or "
+            "thermal intrinsics do not match this rig: recalibrate the pair, or refine T_C1_C0 "
+            "here with --handeye_refine_extrinsic (or leave the thermal views out with "
+            "--handeye_thermal=false). (--handeye_max_rms_px 0 writes the solution anyway.)");
       }
     }
     throw HandEyeFitError(ExplainHandEyeMisfit(input_, options_, fit));
@@ -1061,10 +1057,18 @@ HandEyeFit QuickHandEyeFit(const HandEyeInput& input, const HandEyeOptions& opti
   return HandEyeProblem(input, options).QuickFit();
 }
 
+double HandEyeFit::MaxRobotCorrectionDeg(const HandEyeOptions& options) {
+  return std::max(1.0, 10 * options.robot_rotation_sigma_deg);
+}
+
+double HandEyeFit::MaxRobotCorrectionMm(const HandEyeOptions& options) {
+  return std::max(10.0, 10 * options.robot_translation_sigma_mm);
+}
+
 bool HandEyeFit::Fits(const HandEyeOptions& options) const {
   return median_view_rms_px <= options.max_median_view_rms_px &&
-         median_robot_correction_deg <= std::max(1.0, 10 * options.robot_rotation_sigma_deg) &&
-         median_robot_correction_mm <= std::max(10.0, 10 * options.robot_translation_sigma_mm);
+         median_robot_correction_deg <= MaxRobotCorrectionDeg(options) &&
+         median_robot_correction_mm <= MaxRobotCorrectionMm(options);
 }
 
 std::map<std::string, SE3d> EstimateBoardPoses(const HandEyeInput& input,

@@ -135,12 +135,13 @@ struct HandEyeOptions {
 /// corrections (estimated minus reported T_B_E) over the poses.
 struct HandEyeFit {
   double median_view_rms_px = 0.0;
-  double median_visible_view_rms_px = 0.0;  ///< camera 0's views (0: none)
   double median_robot_correction_deg = 0.0;
   double median_robot_correction_mm = 0.0;
-  /// Views within max_median_view_rms_px, and robot corrections within max(1 deg, 10 sigma) and
-  /// max(10 mm, 10 sigma): no robot's report is off by that much.
+  /// Views within max_median_view_rms_px, and robot corrections within the limits below.
   bool Fits(const HandEyeOptions& options) const;
+  /// max(1 deg, 10 sigma) and max(10 mm, 10 sigma): no robot's report is off by that much.
+  static double MaxRobotCorrectionDeg(const HandEyeOptions& options);
+  static double MaxRobotCorrectionMm(const HandEyeOptions& options);
 };
 
 /// The solution does not fit the images (HandEyeOptions::max_median_view_rms_px); what() says
