@@ -20,6 +20,10 @@ const std::set<std::string> kCameraKeys = {"camera_model",      "intrinsics",   
                                            "distortion_coeffs", "resolution",   "T_cn_cnm1",
                                            "rostopic",          "cam_overlaps", "spectrum"};
 
+bool IsKnownSpectrum(const std::string& spectrum) {
+  return spectrum == "visible" || spectrum == "thermal";
+}
+
 constexpr char kSupportedModels[] =
     "dualspec supports camera_model pinhole with distortion_model radtan or equidistant "
     "(Kalibr pinhole-radtan, pinhole-equi); recalibrate with one of those";
@@ -142,7 +146,7 @@ CameraIntrinsics ReadCamera(const YamlNode& cam, CamchainExtras* extras) {
     } else if (key == "spectrum") {
       const YamlNode node = cam.Get(key, "");
       extras->spectrum = node.AsString();
-      if (extras->spectrum != "visible" && extras->spectrum != "thermal")
+      if (!IsKnownSpectrum(extras->spectrum))
         node.Fail("spectrum must be visible or thermal, not '" + extras->spectrum + "'",
                   "write spectrum: visible or spectrum: thermal (or leave the key out)");
     } else if (!kCameraKeys.count(key)) {
@@ -220,7 +224,7 @@ void WriteCamchain(const std::filesystem::path& file, const Camchain& camchain) 
   if (angle0 > 1e-12 || distance0 > 1e-12) refuse("T_Ci_C0[0] is not the identity");
 
   for (const CamchainExtras& extras : camchain.extras)
-    if (!extras.spectrum.empty() && extras.spectrum != "visible" && extras.spectrum != "thermal")
+    if (!extras.spectrum.empty() && !IsKnownSpectrum(extras.spectrum))
       refuse("spectrum '" + extras.spectrum + "' is not visible or thermal");
   const bool thermal_first = !camchain.extras.empty() && camchain.extras[0].spectrum == "thermal";
 

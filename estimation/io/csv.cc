@@ -19,8 +19,11 @@ std::string_view Trim(std::string_view s) {
   return s;
 }
 
-std::vector<std::string_view> SplitFields(std::string_view text, CsvSeparator separator) {
-  std::vector<std::string_view> fields;
+/// Fills `fields` (cleared; its capacity is kept, as this runs once per row).
+void SplitFields(std::string_view text, CsvSeparator separator,
+                 std::vector<std::string_view>* out) {
+  std::vector<std::string_view>& fields = *out;
+  fields.clear();
   text = Trim(text);
   if (separator == CsvSeparator::kComma) {
     size_t begin = 0;
@@ -39,7 +42,6 @@ std::vector<std::string_view> SplitFields(std::string_view text, CsvSeparator se
       if (i > begin) fields.push_back(text.substr(begin, i - begin));
     }
   }
-  return fields;
 }
 
 /// The axis a column name declares, or 0: "q_TC_w" and "p_RS_R_x [m]" (EuRoC), "qw", "tx" and
@@ -155,7 +157,7 @@ bool CsvReader::Next() {
     }
     if (!header_checked_) CheckHeader();
     row_.line_ = line_;
-    row_.fields_ = SplitFields(row_.text_, separator_);
+    SplitFields(row_.text_, separator_, &row_.fields_);
     // Extra columns may be added (spec): they are ignored.
     if (row_.fields_.size() < column_names_.size()) {
       row_.Fail("expected " + std::to_string(column_names_.size()) + " fields, found " +
@@ -173,7 +175,8 @@ void CsvReader::CheckHeader() {
   header_checked_ = true;
   // Columns are read by position; a header that names another axis where the layout has one
   // (a quaternion as x, y, z, w, a column inserted before the pose) would be misread silently.
-  std::vector<std::string_view> declared = SplitFields(header_, separator_);
+  std::vector<std::string_view> declared;
+  SplitFields(header_, separator_, &declared);
   if (separator_ == CsvSeparator::kWhitespace) {
     // "# timestamp [s] tx ...": a unit is its own word here, not a column.
     declared.erase(
