@@ -1,16 +1,22 @@
 #include "estimation/io/output_set.h"
 
+#include <dirent.h>
+#include <fcntl.h>
 #include <signal.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <array>
+#include <atomic>
 #include <cerrno>
 #include <chrono>
+#include <cstring>
 #include <fstream>
 #include <random>
 #include <regex>
 #include <set>
 #include <system_error>
+#include <thread>
 
 #include "estimation/io/error.h"
 
@@ -21,22 +27,210 @@ namespace fs = std::filesystem;
 
 constexpr char kWhatToDo[] = "check that OUT is writable and the disk has space";
 
+// ---- Interrupted runs (SIGINT, SIGTERM, SIGHUP) -------------------------------------------
+// The handler removes every live staging folder, and the folders its run created, then dies of
+// the signal as it would have. It uses system calls only (openat, getdents64, unlinkat): no
+// allocation, no locks, so it cannot deadlock on a lock the interrupted thread holds. While a
+// Commit() is moving files into place the signal waits until the moves are done (the result
+// lands whole), then takes effect.
+
+enum SlotState : int { kFree = 0, kClaimed, kLive, kCommitting, kCleaning };
+
+struct InterruptSlot {
+  std::atomic<int> state{kFree};
+  std::array<char, PATH_MAX> staging{};
+  std::array<char, PATH_MAX> out{};           // absolute, normalised
+  std::array<char, PATH_MAX> created_root{};  // "" when OUT existed
+};
+
+constexpr size_t kInterruptSlots = 16;
+std::array<InterruptSlot, kInterruptSlots> interrupt_slots;
+std::atomic<int> pending_signal{0};
+
+// Removes `name` in `parent_fd` and, if it is a folder (not a link), all it holds. Depth-bounded;
+// several passes because removing entries while reading a folder may skip some.
+void RemoveTreeAt(int parent_fd, const char* name, int depth) {
+  if (::unlinkat(parent_fd, name, 0) == 0 || errno == ENOENT || depth > 16) return;
+  const int fd = ::openat(parent_fd, name, O_RDONLY | O_DIRECTORY | O_NOFOLLOW | O_CLOEXEC);
+  if (fd < 0) return;
+  alignas(alignof(struct dirent64)) char buffer[2048];
+  for (int pass = 0; pass < 4; ++pass) {
+    ::lseek(fd, 0, SEEK_SET);
+    for (;;) {
+      const ssize_t n = ::getdents64(fd, buffer, sizeof buffer);
+      if (n <= 0) break;
+      for (ssize_t offset = 0; offset < n;) {
+        const auto* entry = reinterpret_cast<const struct dirent64*>(buffer + offset);
+        offset += entry->d_reclen;
+        if (std::strcmp(entry->d_name, ".") == 0 || std::strcmp(entry->d_name, "..") == 0) continue;
+        RemoveTreeAt(fd, entry->d_name, depth + 1);
+      }
+    }
+    if (::unlinkat(parent_fd, name, AT_REMOVEDIR) == 0 || errno != ENOTEMPTY) break;
+  }
+  ::close(fd);
+}
+
+// rmdir from OUT up to the topmost folder the run created, each only while empty.
+void RemoveEmptyCreatedFolders(const InterruptSlot& slot) {
+  if (slot.created_root[0] == '\0') return;
+  char dir[PATH_MAX];
+  std::memcpy(dir, slot.out.data(), PATH_MAX);
+  const size_t root_length = std::strlen(slot.created_root.data());
+  for (size_t length = std::strlen(dir); length >= root_length && length > 1;) {
+    if (::rmdir(dir) != 0) return;
+    while (length > 0 && dir[length - 1] != '/') --length;  // up one level
+    if (length > 1) --length;
+    dir[length] = '\0';
+  }
+}
+
+// Claims every live slot and removes its folders. False, with nothing removed, while a
+// Commit() is moving files (a signal may run on another thread than the one committing).
+bool CleanUpLiveOutputs() {
+  bool claimed[kInterruptSlots] = {};
+  for (size_t i = 0; i < interrupt_slots.size(); ++i) {
+    int expected = kLive;
+    claimed[i] = interrupt_slots[i].state.compare_exchange_strong(expected, kCleaning);
+    if (!claimed[i] && expected == kCommitting) {
+      for (size_t j = 0; j < i; ++j)
+        if (claimed[j]) interrupt_slots[j].state.store(kLive);
+      return false;
+    }
+  }
+  for (size_t i = 0; i < interrupt_slots.size(); ++i) {
+    if (!claimed[i]) continue;
+    if (interrupt_slots[i].staging[0] != '\0')
+      RemoveTreeAt(AT_FDCWD, interrupt_slots[i].staging.data(), 0);
+    RemoveEmptyCreatedFolders(interrupt_slots[i]);
+  }
+  return true;
+}
+
+void DieOf(int signal_number) {
+  ::signal(signal_number, SIG_DFL);
+  ::raise(signal_number);
+}
+
+extern "C" void OnTerminatingSignal(int signal_number) {
+  const int saved_errno = errno;
+  // Stored first: a Commit() ending now sees it (it marks its slot live, then reads this).
+  pending_signal.store(signal_number);
+  if (CleanUpLiveOutputs()) DieOf(signal_number);
+  errno = saved_errno;  // the Commit() finishes, then dies of it
+}
+
+void InstallInterruptHandlersOnce() {
+  static const bool installed = [] {
+    for (const int signal_number : {SIGINT, SIGTERM, SIGHUP}) {
+      struct sigaction current {};
+      // A signal the caller ignores (nohup, a job control shell) stays ignored.
+      if (::sigaction(signal_number, nullptr, &current) != 0 || current.sa_handler != SIG_DFL)
+        continue;
+      struct sigaction action {};
+      action.sa_handler = OnTerminatingSignal;
+      sigemptyset(&action.sa_mask);
+      for (const int blocked : {SIGINT, SIGTERM, SIGHUP}) sigaddset(&action.sa_mask, blocked);
+      ::sigaction(signal_number, &action, nullptr);
+    }
+    return true;
+  }();
+  (void)installed;
+}
+
+bool CopyPath(const fs::path& path, std::array<char, PATH_MAX>& to) {
+  const std::string text = path.string();
+  if (text.size() >= to.size()) return false;
+  std::memcpy(to.data(), text.c_str(), text.size() + 1);
+  return true;
+}
+
+// A slot for this run's folders, or -1 (all taken, or a path too long: then an interrupt leaves
+// them for the next run's hourly clean-up). Taken before any folder is made, so that no
+// interrupt finds a folder of this run unregistered; the staging folder is named next.
+int RegisterForInterrupts(const fs::path& out, const fs::path& created_root) {
+  InstallInterruptHandlersOnce();
+  std::error_code ec;
+  std::string out_text = fs::absolute(out, ec).lexically_normal().string();
+  if (ec) return -1;
+  while (out_text.size() > 1 && out_text.back() == '/') out_text.pop_back();
+  for (size_t index = 0; index < interrupt_slots.size(); ++index) {
+    InterruptSlot& slot = interrupt_slots[index];
+    int expected = kFree;
+    if (!slot.state.compare_exchange_strong(expected, kClaimed)) continue;
+    slot.staging[0] = '\0';
+    if (!CopyPath(out_text, slot.out) || !CopyPath(created_root, slot.created_root)) {
+      slot.state.store(kFree);
+      return -1;
+    }
+    slot.state.store(kLive, std::memory_order_release);
+    return static_cast<int>(index);
+  }
+  return -1;
+}
+
+// Live → `to`; waits while a signal handler holds the slot (it then ends the process, or gives
+// the slot back because another set is committing).
+void TakeLiveSlot(int index, SlotState to) {
+  if (index < 0) return;
+  std::atomic<int>& state = interrupt_slots[static_cast<size_t>(index)].state;
+  for (int expected = kLive; !state.compare_exchange_strong(expected, to); expected = kLive)
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+}
+
+// Names the staging folder before it is made (an interrupt then finds it, or nothing).
+void SetStagingFolder(int index, const fs::path& staging) {
+  if (index < 0) return;
+  InterruptSlot& slot = interrupt_slots[static_cast<size_t>(index)];
+  TakeLiveSlot(index, kClaimed);
+  std::error_code ec;
+  if (!CopyPath(fs::absolute(staging, ec).lexically_normal(), slot.staging) || ec)
+    slot.staging[0] = '\0';
+  slot.state.store(kLive, std::memory_order_release);
+}
+
+void SetSlotState(int index, SlotState state) {
+  if (index >= 0) interrupt_slots[static_cast<size_t>(index)].state.store(state);
+}
+
+// After a Commit(): a signal that arrived during it takes effect now.
+void DieOfPendingSignal() {
+  const int signal_number = pending_signal.load();
+  if (signal_number != 0 && CleanUpLiveOutputs()) DieOf(signal_number);
+}
+
 }  // namespace
 
 OutputSet::OutputSet(fs::path out_dir, std::vector<OwnedFiles> owned)
     : out_(std::move(out_dir)), owned_(std::move(owned)) {
   std::error_code ec;
-  if (!fs::exists(out_, ec)) {
+  const bool out_exists = fs::exists(out_, ec);
+  if (!out_exists) {
     // The topmost missing folder: on failure everything this run created goes again.
     fs::path root = fs::absolute(out_, ec).lexically_normal();
+    if (!root.has_filename()) root = root.parent_path();
     while (root.has_parent_path() && root.parent_path() != root &&
            !fs::exists(root.parent_path(), ec))
       root = root.parent_path();
-    fs::create_directories(out_, ec);
-    if (ec) throw OutputError(out_, 0, "cannot create the folder: " + ec.message(), kWhatToDo);
     created_root_ = root;
   } else if (!fs::is_directory(out_, ec)) {
     throw OutputError(out_, 0, "exists and is not a folder", "choose another OUT");
+  }
+  interrupt_slot_ = RegisterForInterrupts(out_, created_root_);
+  struct FreeSlotOnThrow {
+    const int& slot;
+    const fs::path& staging;
+    ~FreeSlotOnThrow() {
+      if (staging.empty()) SetSlotState(slot, kFree);
+    }
+  } free_slot_on_throw{interrupt_slot_, staging_};
+  if (!out_exists) {
+    fs::create_directories(out_, ec);
+    if (ec) {
+      const std::string reason = ec.message();
+      RemoveCreatedFolders();  // the parents it made before failing
+      throw OutputError(out_, 0, "cannot create the folder: " + reason, kWhatToDo);
+    }
   }
   RemoveAbandonedStaging();
   // A fresh folder of its own (pid and a random number: two runs into one OUT, or two
@@ -45,6 +239,7 @@ OutputSet::OutputSet(fs::path out_dir, std::vector<OwnedFiles> owned)
   for (int attempt = 0; attempt < 100 && staging_.empty(); ++attempt) {
     const fs::path candidate =
         out_ / (".dualspec-staging-" + std::to_string(::getpid()) + "-" + std::to_string(random()));
+    SetStagingFolder(interrupt_slot_, candidate);
     if (fs::create_directory(candidate, ec)) staging_ = candidate;
   }
   if (staging_.empty()) {
@@ -57,6 +252,7 @@ OutputSet::~OutputSet() {
   std::error_code ec;
   if (!staging_.empty()) fs::remove_all(staging_, ec);
   if (!committed_) RemoveCreatedFolders();
+  SetSlotState(interrupt_slot_, kFree);
 }
 
 void OutputSet::RemoveAbandonedStaging() {
@@ -93,6 +289,15 @@ void OutputSet::RemoveCreatedFolders() {
 }
 
 void OutputSet::Commit() {
+  // An interrupt during the moves waits for them (see OnTerminatingSignal).
+  TakeLiveSlot(interrupt_slot_, kCommitting);
+  struct AfterCommit {
+    int slot;
+    ~AfterCommit() {
+      SetSlotState(slot, kLive);
+      DieOfPendingSignal();
+    }
+  } after_commit{interrupt_slot_};
   std::error_code ec;
   std::vector<fs::path> written;  // relative to the staging folder
   for (auto it = fs::recursive_directory_iterator(staging_, ec);

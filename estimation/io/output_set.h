@@ -29,7 +29,8 @@ class OutputSet {
   /// cannot be made.
   explicit OutputSet(std::filesystem::path out_dir, std::vector<OwnedFiles> owned = {});
   /// Without Commit(): removes the staging folder, and OUT if this object created it and it is
-  /// empty again.
+  /// empty again. The same happens when the process gets SIGINT, SIGTERM or SIGHUP (then it dies
+  /// of the signal); during Commit() the signal waits until every file is in place.
   ~OutputSet();
   OutputSet(const OutputSet&) = delete;
   OutputSet& operator=(const OutputSet&) = delete;
@@ -53,6 +54,7 @@ class OutputSet {
   std::vector<OwnedFiles> owned_;
   std::filesystem::path created_root_;  ///< the topmost folder this object created, if any
   bool committed_ = false;
+  int interrupt_slot_ = -1;  ///< registration for clean-up on SIGINT/SIGTERM/SIGHUP
 };
 
 /// `message` with every staging folder taken out of its paths ("OUT/.dualspec-staging-12-34/a.csv"

@@ -4,12 +4,16 @@
 
 #include <gtest/gtest.h>
 
+#include <signal.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
 #include <filesystem>
 #include <stdexcept>
 #include <string>
+#include <thread>
+#include <vector>
 
 #include "estimation/io/atomic_file.h"
 #include "estimation/io/error.h"
@@ -151,6 +155,94 @@ TEST(OutputSet, AStagingFolderOfAKilledRunGoesAfterAnHour) {
   EXPECT_FALSE(fs::exists(dead_old));
   EXPECT_TRUE(fs::exists(dead_new));
   EXPECT_TRUE(fs::exists(live_old));
+}
+
+// An interrupted run (Ctrl-C, a scheduler's SIGTERM) leaves OUT as it was: its staging folder and
+// the folders it created go, and the process still dies of the signal.
+void WriteThenDieOf(const fs::path& out, int signal_number) {
+  OutputSet set(out);
+  WriteFileAtomically(set.dir() / "sigma.csv", "new");
+  WriteFileAtomically(set.dir() / "cam0" / "data.csv", "new");
+  ::raise(signal_number);
+}
+
+TEST(OutputSetDeathTest, AnInterruptedRunRemovesWhatItCreated) {
+  ::testing::FLAGS_gtest_death_test_style = "threadsafe";
+  const fs::path parent = dualspec::testing::ScratchDir("set") / "missing";
+  const fs::path out = parent / "deeper" / "OUT";
+  EXPECT_EXIT(WriteThenDieOf(out, SIGINT), ::testing::KilledBySignal(SIGINT), "");
+  EXPECT_FALSE(fs::exists(parent)) << "the run created " << parent;
+}
+
+TEST(OutputSetDeathTest, AnInterruptedRunLeavesAnEarlierResult) {
+  ::testing::FLAGS_gtest_death_test_style = "threadsafe";
+  const fs::path out = dualspec::testing::ScratchDir("set") / "OUT";
+  WriteText(out / "sigma.csv", "earlier");
+  EXPECT_EXIT(WriteThenDieOf(out, SIGTERM), ::testing::KilledBySignal(SIGTERM), "");
+  EXPECT_EQ(ReadText(out / "sigma.csv"), "earlier");
+  std::vector<std::string> left;
+  for (const auto& entry : fs::directory_iterator(out)) left.push_back(entry.path().filename());
+  EXPECT_EQ(left, std::vector<std::string>{"sigma.csv"});
+}
+
+// A child process that stages `files` new files into OUT and commits them, while another thread
+// sends it SIGTERM after `delay` (none when negative). Returns its wait status.
+int StageAndCommitInterrupted(const fs::path& out, int files, std::chrono::microseconds delay) {
+  const pid_t child = ::fork();
+  if (child != 0) {
+    int status = -1;
+    if (child > 0) ::waitpid(child, &status, 0);
+    return status;
+  }
+  std::thread interrupter([delay] {
+    if (delay.count() < 0) return;
+    std::this_thread::sleep_for(delay);
+    ::kill(::getpid(), SIGTERM);
+  });
+  {
+    OutputSet set(out);
+    for (int i = 0; i < files; ++i) WriteText(set.dir() / ("f" + std::to_string(i)), "new");
+    set.Commit();
+  }
+  interrupter.join();
+  if (delay.count() >= 0) std::this_thread::sleep_for(std::chrono::seconds(2));  // dies first
+  ::_exit(0);
+}
+
+TEST(OutputSet, AnInterruptDuringTheCommitLandsTheWholeResultOrNone) {
+  // The signal comes from another thread at times spread over staging and commit: each time OUT
+  // holds all of the earlier result or all of the new one, and no staging folder.
+  constexpr int kFiles = 200;
+  constexpr int kRuns = 24;
+  const auto write_earlier = [&](const fs::path& out) {
+    fs::remove_all(out);
+    for (int i = 0; i < kFiles; ++i) WriteText(out / ("f" + std::to_string(i)), "old");
+  };
+  const fs::path out = dualspec::testing::ScratchDir("set") / "OUT";
+  write_earlier(out);
+  const auto start = std::chrono::steady_clock::now();
+  ASSERT_EQ(StageAndCommitInterrupted(out, kFiles, std::chrono::microseconds(-1)), 0);
+  const auto whole_run = std::chrono::duration_cast<std::chrono::microseconds>(
+      std::chrono::steady_clock::now() - start);
+  int landed = 0;
+  for (int run = 0; run < kRuns; ++run) {
+    write_earlier(out);
+    // From at once to well after the run would have ended (its duration varies).
+    const int status = StageAndCommitInterrupted(out, kFiles, whole_run * (5 * run) / (2 * kRuns));
+    EXPECT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGTERM) << "run " << run;
+    int fresh = 0, earlier = 0, other = 0;
+    for (const auto& entry : fs::directory_iterator(out)) {
+      const std::string text = entry.is_regular_file() ? ReadText(entry.path()) : "";
+      (text == "new" ? fresh : text == "old" ? earlier : other) += 1;
+    }
+    EXPECT_TRUE((fresh == kFiles && earlier == 0) || (fresh == 0 && earlier == kFiles))
+        << "run " << run << ": " << fresh << " new, " << earlier << " earlier files";
+    EXPECT_EQ(other, 0) << "run " << run << " left a staging folder or a foreign file";
+    landed += fresh == kFiles;
+  }
+  // Both outcomes occur (interrupts during staging and after it), else the timing tested nothing.
+  EXPECT_GT(landed, 0);
+  EXPECT_LT(landed, kRuns);
 }
 
 TEST(OutputSet, OutThatIsAFileIsRefused) {
