@@ -44,17 +44,19 @@ inline std::string OutFolderProblem(const std::string& out) {
   return "";
 }
 
-/// For the simulators, which overwrite and clean up view_NNNN images and truth files: an existing
-/// non-empty OUT must be an earlier simulated set (it has truth/), so that no one's own images are
-/// replaced. "" if fine.
-inline std::string SimulatedSetOutProblem(const std::string& out) {
+/// For the simulators, which overwrite and clean up their own files (view_NNNN images, truth
+/// files, a dataset's streams): an existing non-empty OUT must be an earlier simulated set (it
+/// has the simulator's `truth_folder`: truth/ for images, sim_truth/ for datasets), so that no
+/// one's own images or flight log are replaced. "" if fine.
+inline std::string SimulatedSetOutProblem(const std::string& out,
+                                          const std::string& truth_folder = "truth") {
   std::error_code ec;
   namespace fs = std::filesystem;
   if (fs::is_directory(out, ec) && !fs::is_empty(out, ec) &&
-      !fs::is_directory(fs::path(out) / "truth", ec))
-    return "--out '" + out +
-           "' holds files but no truth/ folder: it is not a set written by a "
-           "simulator, whose files this run would replace. Choose a new or empty folder";
+      !fs::is_directory(fs::path(out) / truth_folder, ec))
+    return "--out '" + out + "' holds files but no " + truth_folder +
+           "/ folder: it is not a set written by a simulator, whose files this run would "
+           "replace. Choose a new or empty folder";
   return "";
 }
 

@@ -88,6 +88,9 @@ int Run() {
   const bool existed = fs::exists(out, ec);
   if (existed && !fs::is_directory(out, ec))
     return Usage("--out '" + out.string() + "' exists and is not a folder");
+  // A user's own dataset (a flight log) is never overwritten by simulated streams.
+  const std::string not_simulated = SimulatedSetOutProblem(out.string(), "sim_truth");
+  if (!not_simulated.empty()) return Usage(not_simulated);
 
   const SimulatedRendezvous sim = SimulateRendezvous(setup, FLAGS_seed);
   try {

@@ -92,6 +92,33 @@ TEST(SimulateCommandTest, StaticWithDuration) {
   EXPECT_EQ(dataset.ground_truth->size(), 1201u);  // 10 Hz for static
 }
 
+TEST(SimulateCommandTest, AUsersOwnDatasetIsNeverOverwritten) {
+  // A folder with files but no sim_truth/ (a flight log) is refused and left byte for byte; an
+  // earlier simulated set is rewritten.
+  const fs::path dir = testing::ScratchDir("own");
+  const fs::path flight = dir / "flight";
+  const std::string own_imu = "#timestamp [ns],w_RS_S_x\n1,2\n";
+  fs::create_directories(flight / "imu0");
+  { std::ofstream(flight / "imu0" / "data.csv") << own_imu; }
+  const ToolRun refused = RunTool(
+      "simulate --scenario=nominal --duration=5 --out='" + flight.string() + "'", dir / "log1");
+  EXPECT_EQ(refused.exit_code, 64) << refused.output;
+  EXPECT_TRUE(Contains(refused.output, "holds files but no sim_truth/ folder")) << refused.output;
+  EXPECT_EQ(testing::ReadText(flight / "imu0" / "data.csv"), own_imu);
+  EXPECT_EQ(
+      std::distance(fs::recursive_directory_iterator(flight), fs::recursive_directory_iterator()),
+      2);
+
+  const fs::path simulated = dir / "simulated";
+  for (const char* seed : {"1", "2"}) {
+    const ToolRun run =
+        RunTool("simulate --scenario=nominal --duration=5 --seed=" + std::string(seed) +
+                    " --out='" + simulated.string() + "'",
+                dir / (std::string("log_") + seed));
+    EXPECT_EQ(run.exit_code, 0) << run.output;
+  }
+}
+
 TEST(SimulateCommandTest, BadFlagsExitNonZeroAndWriteNothing) {
   const fs::path dir = testing::ScratchDir("bad");
   const std::string out = "--out='" + (dir / "ds").string() + "'";
