@@ -25,8 +25,11 @@ DEFINE_string(set, "",
               "SET/robot_poses.csv (docs/formats.md)");
 DEFINE_string(setup, "eye_in_hand",
               "eye_in_hand (cameras on the flange) or eye_to_hand (board on the flange)");
-DEFINE_double(handeye_robot_sigma_deg, 0.02, "1-sigma of the robot's pose rotation, deg");
-DEFINE_double(handeye_robot_sigma_mm, 0.1, "1-sigma of the robot's pose translation, mm");
+DEFINE_double(handeye_robot_sigma_deg, 0.02,
+              "1-sigma of the robot's pose rotation, deg; held as given. Without this flag and "
+              "--handeye_robot_sigma_mm both are estimated from the data, starting here");
+DEFINE_double(handeye_robot_sigma_mm, 0.1,
+              "1-sigma of the robot's pose translation, mm (see --handeye_robot_sigma_deg)");
 DEFINE_bool(handeye_thermal, true, "use the thermal images (through T_C1_C0 of the camchain)");
 DEFINE_bool(handeye_refine_extrinsic, false, "refine T_C1_C0 as well (else held)");
 DEFINE_bool(handeye_consider_calibration, true,
@@ -71,6 +74,10 @@ int Run() {
     return UsageError("--handeye_min_pair_rotation_deg must be >= 0");
   options.robot_rotation_sigma_deg = FLAGS_handeye_robot_sigma_deg;
   options.robot_translation_sigma_mm = FLAGS_handeye_robot_sigma_mm;
+  // A robot's accuracy is seldom known; given sigmas are the user's statement and are held.
+  options.estimate_robot_noise =
+      gflags::GetCommandLineFlagInfoOrDie("handeye_robot_sigma_deg").is_default &&
+      gflags::GetCommandLineFlagInfoOrDie("handeye_robot_sigma_mm").is_default;
   options.use_thermal = FLAGS_handeye_thermal;
   options.refine_extrinsic = FLAGS_handeye_refine_extrinsic;
   options.consider_calibration_uncertainty = FLAGS_handeye_consider_calibration;
@@ -148,8 +155,9 @@ int Run() {
   }
   out.residual_rms_px = Eigen::Vector2d(result.rms_px[0], result.rms_px[1]);
   out.num_poses = result.num_poses_used;
-  out.robot_sigma_rotation_deg = options.robot_rotation_sigma_deg;
-  out.robot_sigma_translation_mm = options.robot_translation_sigma_mm;
+  out.robot_sigma_rotation_deg = result.robot_rotation_sigma_deg;
+  out.robot_sigma_translation_mm = result.robot_translation_sigma_mm;
+  out.robot_sigma_estimated = result.robot_sigmas_estimated;
   std::vector<io::HandEyePoseRow> rows;
   for (const calib::HandEyePoseReport& p : result.poses) {
     rows.push_back({p.stem, p.used, p.num_views, p.rms_px, p.robot_correction_deg,

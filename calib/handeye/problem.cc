@@ -454,8 +454,8 @@ class HandEyeProblem {
     problem_ = std::make_unique<ceres::Problem>();
     num_residuals_ = 0;
     thermal_in_problem_ = false;
-    const double sigma_rotation = options_.robot_rotation_sigma_deg * kDeg;
-    const double sigma_translation = options_.robot_translation_sigma_mm * 1e-3;
+    const double sigma_rotation = RobotRotationSigmaDeg() * kDeg;
+    const double sigma_translation = RobotTranslationSigmaMm() * 1e-3;
     for (StemState& stem : stems_) {
       problem_->AddResidualBlock(
           RobotPosePrior::Create(stem.T_B_E_reported, sigma_rotation, sigma_translation), nullptr,
@@ -538,7 +538,10 @@ class HandEyeProblem {
   }
 
   void SolveWithNoiseEstimation() {
-    for (int round = 0; round < std::max(1, options_.max_noise_rounds); ++round) {
+    // Robot and pixel weights trade off against each other: give them more rounds to settle.
+    const int rounds = options_.estimate_robot_noise ? std::max(20, options_.max_noise_rounds)
+                                                     : std::max(1, options_.max_noise_rounds);
+    for (int round = 0; round < rounds; ++round) {
       SolveOnce();
       // Re-weighting cannot bring a misfit by several times the limit back (CheckFit).
       if (round == 0 && options_.max_median_view_rms_px > 0 &&
@@ -556,9 +559,28 @@ class HandEyeProblem {
           count[view.camera] += 2;
         }
       }
-      const double redundancy =
+      double redundancy =
           std::max(1e-6, static_cast<double>(num_residuals_ - num_parameters_) / num_residuals_);
       bool changed = false;
+      if (options_.estimate_robot_noise) {
+        const RobotVariance robot = EstimateRobotVariance();
+        // The rest of the total redundancy (residuals - parameters) is the pixels'.
+        const int pixel_residuals = count[0] + count[1];
+        const double pixel_redundancy =
+            num_residuals_ - num_parameters_ - robot.redundancy[0] - robot.redundancy[1];
+        if (pixel_residuals > 0 && pixel_redundancy > 0)
+          redundancy = pixel_redundancy / pixel_residuals;
+        // Up from the given sigmas only: they are what the robot does at best. Where the
+        // images fix a pose component no better than the robot (the translation along the
+        // optical axes, typically), its redundancy is small and a downward estimate can run
+        // away to zero, each smaller sigma absorbing more of its own residual.
+        for (int g = 0; g < 2; ++g) {
+          if (!(robot.factor[g] > 0) || !std::isfinite(robot.factor[g])) continue;
+          const double scale = std::max(1.0, robot_noise_scale_[g] * robot.factor[g]);
+          if (std::abs(scale / robot_noise_scale_[g] - 1.0) > 0.02) changed = true;
+          robot_noise_scale_[g] = scale;
+        }
+      }
       for (int c = 0; c < kNumCameras; ++c) {
         if (count[c] == 0) continue;
         const double factor = std::sqrt(sum[c] / (count[c] * redundancy));
@@ -568,6 +590,57 @@ class HandEyeProblem {
       }
       if (!changed) break;
     }
+  }
+
+  double RobotRotationSigmaDeg() const {
+    return options_.robot_rotation_sigma_deg * robot_noise_scale_[0];
+  }
+  double RobotTranslationSigmaMm() const {
+    return options_.robot_translation_sigma_mm * robot_noise_scale_[1];
+  }
+
+  /// For the robot-prior rows, rotation and translation: factor = sqrt(sum of their squared
+  /// whitened residuals / their redundancy), 1 when the robot sigmas match how far the solution
+  /// moves the reported poses. The redundancy of pose i's rows is 3 - tr(H) over them, H = J
+  /// Cov(P_i) J^T its leverage (how much of the rows the parameters absorb), so the estimate is
+  /// unbiased whether the images or the robot fix the poses (variance components, Foerstner
+  /// 1979). NaN when the covariance of the poses cannot be computed.
+  struct RobotVariance {
+    std::array<double, 2> factor;
+    std::array<double, 2> redundancy;
+  };
+  RobotVariance EstimateRobotVariance() const {
+    constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+    const RobotVariance unknown{{kNaN, kNaN}, {0.0, 0.0}};
+    ceres::Covariance::Options covariance_options;
+    covariance_options.num_threads = options_.num_threads;
+    ceres::Covariance covariance(covariance_options);
+    std::vector<std::pair<const double*, const double*>> blocks;
+    for (const StemState& stem : stems_) blocks.emplace_back(stem.P.data(), stem.P.data());
+    if (!covariance.Compute(blocks, problem_.get())) return unknown;
+    const double sigma_rotation = RobotRotationSigmaDeg() * kDeg;
+    const double sigma_translation = RobotTranslationSigmaMm() * 1e-3;
+    std::array<double, 2> sum = {0.0, 0.0};
+    RobotVariance v{{0.0, 0.0}, {0.0, 0.0}};
+    for (const StemState& stem : stems_) {
+      std::unique_ptr<ceres::CostFunction> prior(
+          RobotPosePrior::Create(stem.T_B_E_reported, sigma_rotation, sigma_translation));
+      Eigen::Matrix<double, 6, 1> r;
+      Eigen::Matrix<double, 6, kPoseBlockSize, Eigen::RowMajor> J;
+      const double* parameters[] = {stem.P.data()};
+      double* jacobians[] = {J.data()};
+      if (!prior->Evaluate(parameters, r.data(), jacobians)) return unknown;
+      Eigen::Matrix<double, kPoseBlockSize, kPoseBlockSize, Eigen::RowMajor> C;
+      covariance.GetCovarianceBlock(stem.P.data(), stem.P.data(), C.data());
+      const Eigen::Matrix<double, 6, 6> H = J * C * J.transpose();
+      for (int g = 0; g < 2; ++g) {
+        sum[g] += r.segment<3>(3 * g).squaredNorm();
+        v.redundancy[g] += 3.0 - H.diagonal().segment<3>(3 * g).sum();
+      }
+    }
+    for (int g = 0; g < 2; ++g)
+      v.factor[g] = v.redundancy[g] > 0.5 ? std::sqrt(sum[g] / v.redundancy[g]) : kNaN;
+    return v;
   }
 
   static double Median(std::vector<double> values) {
@@ -887,6 +960,25 @@ class HandEyeProblem {
     result_.num_poses_used = static_cast<int>(stems_.size());
     result_.robot_rotation_rms_deg = std::sqrt(sum_rotation / stems_.size());
     result_.robot_translation_rms_mm = std::sqrt(sum_translation / stems_.size());
+    result_.robot_rotation_sigma_deg = RobotRotationSigmaDeg();
+    result_.robot_translation_sigma_mm = RobotTranslationSigmaMm();
+    result_.robot_sigmas_estimated = options_.estimate_noise && options_.estimate_robot_noise;
+    result_.robot_variance_factor = EstimateRobotVariance().factor;
+    // Held sigmas the robot does not meet: its error goes into the camera chain and the
+    // covariance, scaled by the pixels' noise alone, is too small. sqrt(chi2/dof) stays below
+    // 2.4 at 99.9% from 3 dof up, so 3 is a misfit, not chance.
+    if (!result_.robot_sigmas_estimated) {
+      const std::array<double, 2>& f = result_.robot_variance_factor;
+      if (f[0] > 3 || f[1] > 3)
+        result_.warnings.push_back(
+            "the solution moves the robot's poses by " + io::FormatFixed(f[0], 1) + "x / " +
+            io::FormatFixed(f[1], 1) + "x what --handeye_robot_sigma_deg " +
+            io::FormatFixed(RobotRotationSigmaDeg(), 3) + " / --handeye_robot_sigma_mm " +
+            io::FormatFixed(RobotTranslationSigmaMm(), 2) +
+            " allow: the robot is less accurate than that, its error is forced into the "
+            "camera chain, and the sigmas of this result are too small. Leave both flags out "
+            "to estimate the robot's sigmas from the data, or give larger ones");
+    }
     for (HandEyePoseReport& report : result_.poses) {
       const auto it = stem_of_name.find(report.stem);
       if (it == stem_of_name.end()) continue;
@@ -906,8 +998,8 @@ class HandEyeProblem {
     // suspect.
     for (const HandEyePoseReport& report : result_.poses) {
       if (!report.used) continue;
-      if (report.robot_correction_deg > 5 * std::sqrt(3.0) * options_.robot_rotation_sigma_deg ||
-          report.robot_correction_mm > 5 * std::sqrt(3.0) * options_.robot_translation_sigma_mm) {
+      if (report.robot_correction_deg > 5 * std::sqrt(3.0) * RobotRotationSigmaDeg() ||
+          report.robot_correction_mm > 5 * std::sqrt(3.0) * RobotTranslationSigmaMm()) {
         result_.warnings.push_back(
             "pose '" + report.stem + "': the solution moves the robot's pose by " +
             io::FormatFixed(report.robot_correction_deg, 3) + " deg / " +
@@ -929,6 +1021,8 @@ class HandEyeProblem {
   std::vector<StemState> stems_;
   Block X_{}, Z_{}, E_ = ToBlock(SE3d());
   std::array<double, kNumCameras> noise_scale_ = {1.0, 1.0};
+  /// Scale of the robot sigmas (rotation, translation) from HandEyeOptions::estimate_robot_noise.
+  std::array<double, 2> robot_noise_scale_ = {1.0, 1.0};
   std::unique_ptr<ceres::Problem> problem_;
   bool thermal_in_problem_ = false;
   int num_residuals_ = 0;
@@ -1105,6 +1199,9 @@ std::string SummarizeHandEye(const HandEyeResult& r) {
       << " points)";
   s << "; robot corrections RMS " << io::FormatFixed(r.robot_rotation_rms_deg, 4) << " deg / "
     << io::FormatFixed(r.robot_translation_rms_mm, 3) << " mm\n";
+  s << "  robot sigmas " << io::FormatFixed(r.robot_rotation_sigma_deg, 4) << " deg / "
+    << io::FormatFixed(r.robot_translation_sigma_mm, 3) << " mm ("
+    << (r.robot_sigmas_estimated ? "estimated from the data" : "as given") << ")\n";
   if (r.considered.empty()) {
     s << "  sigmas take the camchain's calibration as exact (no covariance for what is held)\n";
   } else {

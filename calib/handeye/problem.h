@@ -113,6 +113,12 @@ struct HandEyeOptions {
   /// Re-estimate each camera's corner noise from its residuals (variance components), so that
   /// pixels and robot priors are weighted by their actual noise and the covariance is honest.
   bool estimate_noise = true;
+  /// With estimate_noise: the robot's rotation and translation sigmas are re-estimated as well
+  /// from how far the solution moves the reported poses (variance components), upwards from
+  /// the two above (a lower bound: what the robot does at best). For a robot whose accuracy is
+  /// not known: sigmas that are too tight force the robot's error into the camera chain, and
+  /// the reported covariance is then far too small.
+  bool estimate_robot_noise = false;
   int max_noise_rounds = 5;
   /// Views with fewer points are skipped.
   int min_points_per_view = 4;
@@ -220,6 +226,14 @@ struct HandEyeResult {
   std::array<int, 2> num_points = {0, 0};
   double robot_rotation_rms_deg = 0.0;  ///< RMS robot correction
   double robot_translation_rms_mm = 0.0;
+  /// The robot sigmas the solution weights its poses with: the options', or estimated
+  /// (HandEyeOptions::estimate_robot_noise).
+  double robot_rotation_sigma_deg = 0.0;
+  double robot_translation_sigma_mm = 0.0;
+  bool robot_sigmas_estimated = false;
+  /// How far the solution moves the reported poses, in units of those sigmas (rotation,
+  /// translation; ~1 when they are right, NaN when not computable): docs/handeye.md.
+  std::array<double, 2> robot_variance_factor = {0.0, 0.0};
   int num_poses_used = 0;
   int num_turned_views = 0;  ///< views turned back (symmetric board)
   int num_residuals = 0;

@@ -46,6 +46,7 @@ struct HandEyeCalibration {
   int num_poses = 0;
   double robot_sigma_rotation_deg = 0.0;  ///< the robot prior used (0: unknown)
   double robot_sigma_translation_mm = 0.0;
+  bool robot_sigma_estimated = false;  ///< estimated from the data rather than given
 
   /// The key names of the setup: "T_E_C0", "T_E_C1", "T_B_K" or "T_B_C0", "T_B_C1", "T_E_K".
   std::string Camera0Key() const { return eye_in_hand ? "T_E_C0" : "T_B_C0"; }

@@ -10,6 +10,7 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core/eigen.hpp>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <random>
@@ -45,38 +46,98 @@ HandEyeResult Solve(const HandEyeSimulation& sim, double pixel_sigma, uint64_t n
   return SolveHandEye(SyntheticHandEyeInput(sim, poses, pixel_sigma, &rng), options);
 }
 
-TEST(HandEyeProblem, SigmaConsistentOverSeeds) {
-  // 20 seeds of 20 eye-in-hand poses, visible camera only, 0.15 px corner noise, robot noise
-  // 0.02 deg / 0.1 mm: RMS of error/sigma per component close to 1.
+/// RMS of error/sigma over 20 seeds of 20 eye-in-hand poses, visible camera only, 0.15 px
+/// corner noise, robot noise 0.02 deg / 0.1 mm (the simulation's), solved with `options`.
+struct SigmaConsistency {
+  double rms_rotation = 0, rms_translation = 0, rms_all = 0;
+  double worst_rotation_deg = 0, worst_translation_mm = 0;
+  /// Estimated over simulated robot sigma per seed (rotation, translation), when estimated.
+  std::array<std::vector<double>, 2> robot_sigma_ratios;
+};
+
+SigmaConsistency MeasureSigmaConsistency(const HandEyeOptions& options, const std::string& label) {
   double sum_rotation = 0.0, sum_translation = 0.0;
   int n = 0;
-  double worst_rotation_deg = 0.0, worst_translation_mm = 0.0;
+  SigmaConsistency c;
   for (uint64_t seed = 1; seed <= 20; ++seed) {
     const HandEyeSimulation sim = DefaultHandEyeSimulation(HandEyeSetup::kEyeInHand, 20, seed, 0);
-    const HandEyeResult r = Solve(sim, 0.15, 100 + seed);
+    const HandEyeResult r = Solve(sim, 0.15, 100 + seed, options);
     const Eigen::Matrix<double, 6, 1> e = NormalizedError(r.camera0, sim.X);
     sum_rotation += e.head<3>().squaredNorm();
     sum_translation += e.tail<3>().squaredNorm();
     n += 3;
     const auto [angle, distance] = PoseDistance(r.camera0.T, sim.X);
-    worst_rotation_deg = std::max(worst_rotation_deg, angle / kDeg);
-    worst_translation_mm = std::max(worst_translation_mm, distance * 1e3);
+    c.worst_rotation_deg = std::max(c.worst_rotation_deg, angle / kDeg);
+    c.worst_translation_mm = std::max(c.worst_translation_mm, distance * 1e3);
     EXPECT_NEAR(r.noise_sigma_px[0], 0.15, 0.02) << seed;
+    if (options.estimate_robot_noise) {
+      c.robot_sigma_ratios[0].push_back(r.robot_rotation_sigma_deg / sim.robot_rotation_sigma_deg);
+      c.robot_sigma_ratios[1].push_back(r.robot_translation_sigma_mm /
+                                        sim.robot_translation_sigma_mm);
+    }
   }
-  const double rms_rotation = std::sqrt(sum_rotation / n);
-  const double rms_translation = std::sqrt(sum_translation / n);
-  const double rms_all = std::sqrt((sum_rotation + sum_translation) / (2 * n));
-  std::cout << "RMS error/sigma over 20 seeds: rotation " << rms_rotation << ", translation "
-            << rms_translation << ", all " << rms_all << "; worst error " << worst_rotation_deg
-            << " deg, " << worst_translation_mm << " mm\n";
-  EXPECT_GE(rms_all, 0.7);
-  EXPECT_LE(rms_all, 1.5);
-  EXPECT_GE(rms_rotation, 0.6);
-  EXPECT_LE(rms_rotation, 1.6);
-  EXPECT_GE(rms_translation, 0.6);
-  EXPECT_LE(rms_translation, 1.6);
-  EXPECT_LT(worst_rotation_deg, 0.08);
-  EXPECT_LT(worst_translation_mm, 0.8);
+  c.rms_rotation = std::sqrt(sum_rotation / n);
+  c.rms_translation = std::sqrt(sum_translation / n);
+  c.rms_all = std::sqrt((sum_rotation + sum_translation) / (2 * n));
+  std::cout << label << ": RMS error/sigma over 20 seeds: rotation " << c.rms_rotation
+            << ", translation " << c.rms_translation << ", all " << c.rms_all << "; worst error "
+            << c.worst_rotation_deg << " deg, " << c.worst_translation_mm << " mm\n";
+  return c;
+}
+
+void ExpectConsistent(const SigmaConsistency& c) {
+  EXPECT_GE(c.rms_all, 0.7);
+  EXPECT_LE(c.rms_all, 1.5);
+  EXPECT_GE(c.rms_rotation, 0.6);
+  EXPECT_LE(c.rms_rotation, 1.6);
+  EXPECT_GE(c.rms_translation, 0.6);
+  EXPECT_LE(c.rms_translation, 1.6);
+  EXPECT_LT(c.worst_rotation_deg, 0.08);
+  EXPECT_LT(c.worst_translation_mm, 0.8);
+}
+
+TEST(HandEyeProblem, SigmaConsistentOverSeeds) {
+  ExpectConsistent(MeasureSigmaConsistency(HandEyeOptions{}, "robot sigmas as simulated"));
+}
+
+TEST(HandEyeProblem, RobotSigmasEstimatedFromTheRightStartAreConsistent) {
+  // What `dualspec handeye` does without robot sigma flags, on robots as noisy as its defaults:
+  // the estimate (upwards from the start only) stays near them and the sigmas stay consistent.
+  HandEyeOptions options;
+  options.estimate_robot_noise = true;
+  SigmaConsistency c = MeasureSigmaConsistency(options, "robot sigmas estimated from the truth");
+  ExpectConsistent(c);
+  for (int g = 0; g < 2; ++g) {
+    std::vector<double>& ratios = c.robot_sigma_ratios[g];
+    ASSERT_EQ(ratios.size(), 20u);
+    std::sort(ratios.begin(), ratios.end());
+    std::cout << (g == 0 ? "rotation" : "translation") << " robot sigma estimated/true: median "
+              << (ratios[9] + ratios[10]) / 2 << ", range " << ratios.front() << " - "
+              << ratios.back() << "\n";
+    EXPECT_GE(ratios.front(), 1.0);
+    EXPECT_LT((ratios[9] + ratios[10]) / 2, 1.25);
+  }
+}
+
+TEST(HandEyeProblem, RobotSigmasEstimatedFromTooTightAreConsistent) {
+  // A robot 5x noisier than the start (the defaults against a real arm): the camera's sigmas are
+  // consistent all the same, and the robot's rotation sigma is recovered (the images fix each
+  // camera's turn far better than the robot does: redundancy ~3 x 18). The translation's is
+  // recovered only as far as the images resolve it (redundancy 5-15 here), so not asserted.
+  HandEyeOptions options;
+  options.estimate_robot_noise = true;
+  options.robot_rotation_sigma_deg *= 0.2;
+  options.robot_translation_sigma_mm *= 0.2;
+  SigmaConsistency c = MeasureSigmaConsistency(options, "robot sigmas estimated from 5x too tight");
+  ExpectConsistent(c);
+  std::vector<double>& ratios = c.robot_sigma_ratios[0];
+  ASSERT_EQ(ratios.size(), 20u);
+  std::sort(ratios.begin(), ratios.end());
+  std::cout << "rotation robot sigma estimated/true: median " << (ratios[9] + ratios[10]) / 2
+            << ", range " << ratios.front() << " - " << ratios.back() << "\n";
+  EXPECT_NEAR((ratios[9] + ratios[10]) / 2, 1.0, 0.1);
+  EXPECT_GT(ratios.front(), 0.7);
+  EXPECT_LT(ratios.back(), 1.4);
 }
 
 TEST(HandEyeProblem, EyeToHand) {

@@ -86,14 +86,12 @@ void Report(const char* what, const SE3d& estimate, const SE3d& reference, const
             << r.robot_translation_rms_mm << " mm\n";
 }
 
-TEST(HandEyeRealData, VispFrankaEyeInHand) {
-  DUALSPEC_REQUIRE_SHARED_DATA("handeye_visp_franka/data-eye-in-hand");
-  const fs::path data = shared_data_dir;
+HandEyeInput VispEyeInHandInput(const fs::path& data) {
   const fs::path set_dir = testing::ScratchDir("set");
   fs::create_directories(set_dir / "visible");
   for (int i = 1; i <= 8; ++i) {
     const std::string name = "franka_image-" + std::to_string(i) + ".png";
-    fs::copy_file(data / name, set_dir / "visible" / name);
+    fs::copy_file(data / name, set_dir / "visible" / name, fs::copy_options::overwrite_existing);
   }
   io::WriteBoard(set_dir / "board.yaml", CheckerboardSpec{9, 6, 0.0236});
   const ImageSet set = ListImageSet(set_dir);
@@ -102,6 +100,30 @@ TEST(HandEyeRealData, VispFrankaEyeInHand) {
   input.rig = FrankaCamera();
   input.robot_poses = RobotPoses(data);
   input.views = ViewsFromDetections(DetectImageSet(set), set.board);
+  return input;
+}
+
+/// Reference eMc from ViSP's tutorial; stated accuracy (its residuals) 0.46 deg / 5.4 mm.
+SE3d VispReferenceEMc() {
+  Eigen::Matrix<double, 6, 1> ref;
+  ref << 0.05771519632, -0.03392488515, -0.04227690244, 0.001783530191, 0.009173747947, 1.581782359;
+  return FromVispPose(ref);
+}
+
+/// The reference is within 3 sigma of the estimate on every axis (phi: R_ref = R Exp(phi)).
+void ExpectWithinThreeSigma(const TransformEstimate& estimate, const SE3d& reference) {
+  const Eigen::Vector3d phi =
+      LogQuaternion(estimate.T.rotation().conjugate() * reference.rotation()) / kDeg;
+  const Eigen::Vector3d dp = (reference.translation() - estimate.T.translation()) * 1e3;
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_LT(std::abs(phi[k]), 3 * estimate.rotation_sigma_deg[k]) << "axis " << k;
+    EXPECT_LT(std::abs(dp[k]), 3 * estimate.translation_sigma_mm[k]) << "axis " << k;
+  }
+}
+
+TEST(HandEyeRealData, VispFrankaEyeInHand) {
+  DUALSPEC_REQUIRE_SHARED_DATA("handeye_visp_franka/data-eye-in-hand");
+  const HandEyeInput input = VispEyeInHandInput(shared_data_dir);
   // The robot's absolute accuracy (not its repeatability) and the factory intrinsics without
   // distortion limit this set: ViSP reports residuals of 0.46 deg / 5.4 mm.
   HandEyeOptions options;
@@ -109,10 +131,7 @@ TEST(HandEyeRealData, VispFrankaEyeInHand) {
   options.robot_translation_sigma_mm = 1.0;
   const HandEyeResult r = SolveHandEye(input, options);
   EXPECT_EQ(r.num_poses_used, 8);
-  // Reference eMc from ViSP's tutorial; stated accuracy (its residuals) 0.46 deg / 5.4 mm.
-  Eigen::Matrix<double, 6, 1> ref;
-  ref << 0.05771519632, -0.03392488515, -0.04227690244, 0.001783530191, 0.009173747947, 1.581782359;
-  const SE3d eMc = FromVispPose(ref);
+  const SE3d eMc = VispReferenceEMc();
   Report("ViSP eye-in-hand T_E_C0", r.camera0.T, eMc, r);
   Report("  closed form AX=XB (Park-Martin)", r.X_park, eMc, r);
   Report("  closed form AX=ZB (Shah)", r.X_shah, eMc, r);
@@ -121,10 +140,44 @@ TEST(HandEyeRealData, VispFrankaEyeInHand) {
   EXPECT_LT(distance * 1e3, 5.4);
 }
 
+TEST(HandEyeRealData, VispFrankaEyeInHandWithTheRobotSigmasEstimated) {
+  // What `dualspec handeye` does without robot sigma flags: start from the defaults (0.02 deg /
+  // 0.1 mm, far tighter than this arm) and estimate them. Held there, the solution was 3.1 deg /
+  // 5.6 mm off with a 1-sigma of 0.33 deg / 0.9 mm.
+  DUALSPEC_REQUIRE_SHARED_DATA("handeye_visp_franka/data-eye-in-hand");
+  const HandEyeInput input = VispEyeInHandInput(shared_data_dir);
+  HandEyeOptions options;
+  options.estimate_robot_noise = true;
+  const HandEyeResult r = SolveHandEye(input, options);
+  const SE3d eMc = VispReferenceEMc();
+  Report("ViSP eye-in-hand T_E_C0, robot sigmas estimated", r.camera0.T, eMc, r);
+  std::cout << "  robot sigmas " << r.robot_rotation_sigma_deg << " deg / "
+            << r.robot_translation_sigma_mm << " mm; variance factors "
+            << r.robot_variance_factor[0] << " / " << r.robot_variance_factor[1] << "\n";
+  EXPECT_TRUE(r.robot_sigmas_estimated);
+  const auto [angle, distance] = PoseDistance(r.camera0.T, eMc);
+  EXPECT_LT(angle / kDeg, 0.46);
+  EXPECT_LT(distance * 1e3, 5.4);
+  ExpectWithinThreeSigma(r.camera0, eMc);
+  // Converged: the estimated sigmas explain the robot corrections.
+  EXPECT_NEAR(r.robot_variance_factor[0], 1.0, 0.05);
+  EXPECT_NEAR(r.robot_variance_factor[1], 1.0, 0.05);
+}
+
+TEST(HandEyeRealData, VispFrankaEyeInHandWarnsOfRobotSigmasTooTight) {
+  DUALSPEC_REQUIRE_SHARED_DATA("handeye_visp_franka/data-eye-in-hand");
+  const HandEyeInput input = VispEyeInHandInput(shared_data_dir);
+  const HandEyeResult r = SolveHandEye(input, HandEyeOptions{});  // 0.02 deg / 0.1 mm, held
+  EXPECT_FALSE(r.robot_sigmas_estimated);
+  EXPECT_GT(std::max(r.robot_variance_factor[0], r.robot_variance_factor[1]), 3.0);
+  bool warned = false;
+  for (const std::string& w : r.warnings)
+    warned |= w.find("the robot is less accurate than that") != std::string::npos;
+  EXPECT_TRUE(warned);
+}
+
 #ifdef DUALSPEC_HAVE_ARUCO
-TEST(HandEyeRealData, VispFrankaEyeToHandAprilTag) {
-  DUALSPEC_REQUIRE_SHARED_DATA("handeye_visp_franka/data-eye-to-hand");
-  const fs::path data = shared_data_dir;
+HandEyeInput VispEyeToHandInput(const fs::path& data) {
   const cv::Ptr<cv::aruco::Dictionary> dictionary =
       cv::aruco::getPredefinedDictionary(cv::aruco::DICT_APRILTAG_36h11);
   cv::Ptr<cv::aruco::DetectorParameters> parameters = cv::aruco::DetectorParameters::create();
@@ -140,11 +193,12 @@ TEST(HandEyeRealData, VispFrankaEyeToHandAprilTag) {
   for (int i = 1; i <= 8; ++i) {
     const std::string stem = "franka_image-" + std::to_string(i);
     const cv::Mat image = cv::imread((data / (stem + ".png")).string(), cv::IMREAD_GRAYSCALE);
-    ASSERT_FALSE(image.empty());
+    EXPECT_FALSE(image.empty()) << stem;
     std::vector<std::vector<cv::Point2f>> corners;
     std::vector<int> ids;
-    cv::aruco::detectMarkers(image, dictionary, corners, ids, parameters);
-    ASSERT_EQ(ids.size(), 1u) << stem;
+    if (!image.empty()) cv::aruco::detectMarkers(image, dictionary, corners, ids, parameters);
+    EXPECT_EQ(ids.size(), 1u) << stem;
+    if (ids.size() != 1u) continue;
     HandEyeView view;
     view.stem = stem;
     for (int k = 0; k < 4; ++k) {
@@ -153,15 +207,26 @@ TEST(HandEyeRealData, VispFrankaEyeToHandAprilTag) {
     }
     input.views.push_back(view);
   }
+  return input;
+}
+
+/// Reference rMc (= T_B_C0) from ViSP's tutorial; stated accuracy 0.51 deg / 2.35 mm.
+SE3d VispReferenceRMc() {
+  Eigen::Matrix<double, 6, 1> ref;
+  ref << 0.9540358034, -0.05123574465, 0.4762201018, -1.104108108, -1.112745553, 1.289540899;
+  return FromVispPose(ref);
+}
+
+TEST(HandEyeRealData, VispFrankaEyeToHandAprilTag) {
+  DUALSPEC_REQUIRE_SHARED_DATA("handeye_visp_franka/data-eye-to-hand");
+  const HandEyeInput input = VispEyeToHandInput(shared_data_dir);
+  ASSERT_EQ(input.views.size(), 8u);
   HandEyeOptions options;
   options.robot_rotation_sigma_deg = 0.1;
   options.robot_translation_sigma_mm = 1.0;
   const HandEyeResult r = SolveHandEye(input, options);
   EXPECT_EQ(r.num_poses_used, 8);
-  // Reference rMc (= T_B_C0) from ViSP's tutorial; stated accuracy 0.51 deg / 2.35 mm.
-  Eigen::Matrix<double, 6, 1> ref;
-  ref << 0.9540358034, -0.05123574465, 0.4762201018, -1.104108108, -1.112745553, 1.289540899;
-  const SE3d rMc = FromVispPose(ref);
+  const SE3d rMc = VispReferenceRMc();
   Report("ViSP eye-to-hand T_B_C0 (AprilTag, aruco)", r.camera0.T, rMc, r);
   Report("  closed form AX=XB (Park-Martin)", r.X_park, rMc, r);
   Report("  closed form AX=ZB (Shah)", r.X_shah, rMc, r);
@@ -171,6 +236,24 @@ TEST(HandEyeRealData, VispFrankaEyeToHandAprilTag) {
   const auto [angle, distance] = PoseDistance(r.camera0.T, rMc);
   EXPECT_LT(angle / kDeg, 0.51);
   EXPECT_LT(distance * 1e3, 2.35);
+}
+
+TEST(HandEyeRealData, VispFrankaEyeToHandWithTheRobotSigmasEstimated) {
+  DUALSPEC_REQUIRE_SHARED_DATA("handeye_visp_franka/data-eye-to-hand");
+  const HandEyeInput input = VispEyeToHandInput(shared_data_dir);
+  ASSERT_EQ(input.views.size(), 8u);
+  HandEyeOptions options;
+  options.estimate_robot_noise = true;
+  const HandEyeResult r = SolveHandEye(input, options);
+  const SE3d rMc = VispReferenceRMc();
+  Report("ViSP eye-to-hand T_B_C0, robot sigmas estimated", r.camera0.T, rMc, r);
+  std::cout << "  robot sigmas " << r.robot_rotation_sigma_deg << " deg / "
+            << r.robot_translation_sigma_mm << " mm; variance factors "
+            << r.robot_variance_factor[0] << " / " << r.robot_variance_factor[1] << "\n";
+  const auto [angle, distance] = PoseDistance(r.camera0.T, rMc);
+  EXPECT_LT(angle / kDeg, 0.51);
+  EXPECT_LT(distance * 1e3, 2.35);
+  ExpectWithinThreeSigma(r.camera0, rMc);
 }
 #endif
 
