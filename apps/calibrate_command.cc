@@ -104,9 +104,21 @@ int Run() {
   options.uncertainty_range_m = FLAGS_uncertainty_range_m;
   options.num_threads = threads;
 
+  calib::OutputOptions output;
+  output.opencv = FLAGS_format == "opencv";
+  output.report = FLAGS_report;
+  output.report_script = FLAGS_report_script;
+  output.python = FLAGS_python;
+  // Before detection and the solve, which may take minutes, not after.
+  if (const std::string problem = calib::CalibrationReportProblem(output); !problem.empty()) {
+    std::cerr << "dualspec calibrate: error: " << problem << ". Nothing was done.\n";
+    return kExitFailure;
+  }
+
   std::optional<CheckerboardSpec> board;
   if (!FLAGS_board.empty()) board = io::ReadBoard(FLAGS_board);
   const calib::ImageSet set = calib::ListImageSet(FLAGS_images, board);
+  output.set_dir = set.root;
   const std::filesystem::path board_file =
       FLAGS_board.empty() ? set.root / "board.yaml" : std::filesystem::path(FLAGS_board);
   std::cerr << "dualspec calibrate: " << set.NumImages(0) << " visible and " << set.NumImages(1)
@@ -152,14 +164,11 @@ int Run() {
     return kExitBadInput;
   }
 
-  calib::OutputOptions output;
-  output.opencv = FLAGS_format == "opencv";
-  output.report = FLAGS_report;
-  output.report_script = FLAGS_report_script;
-  output.python = FLAGS_python;
-  output.set_dir = set.root;
   {
-    io::OutputSet outputs(FLAGS_out);  // all or nothing
+    // All or nothing; an optional file of an earlier run (camchain_opencv.yml, report.html)
+    // that this one does not write goes, so that OUT holds one calibration.
+    io::OutputSet outputs(FLAGS_out, {{"", "camchain_opencv\\.yml", "# dualspec calibrate"},
+                                      {"", "report\\.html", "<title>dualspec calibration report"}});
     calib::WriteCalibrationOutputs(result, outputs.dir(), output);
     outputs.Commit();
   }

@@ -35,10 +35,10 @@ int Run() {
   fs::path script;
   if (FLAGS_compare_report) {
     script = io::FindReportScript("compare_report.py");
-    if (script.empty()) {
-      std::cerr << "dualspec compare: error: scripts/compare_report.py was not found (set "
-                   "DUALSPEC_REPORT_SCRIPT_DIR, or run with --compare_report=false). Nothing was "
-                   "written.\n";
+    const std::string problem =
+        io::ReportToolsProblem(script, io::DefaultPython(), "run with --compare_report=false");
+    if (!problem.empty()) {
+      std::cerr << "dualspec compare: error: " << problem << ". Nothing was written.\n";
       return kExitFailure;
     }
   }
@@ -71,6 +71,7 @@ int Run() {
     owned.push_back({m.mode, "sigma\\.csv", "sigma_theta"});
     owned.push_back({m.mode, "metrics\\.yaml", "dualspec estimate"});
   }
+  owned.push_back({"", "report\\.html", "<title>dualspec compare"});  // --compare_report=false
   io::OutputSet outputs(out, owned);
   for (const smoother::ModeComparison& m : result.modes)
     filter::WriteEkfOutputs(outputs.dir() / m.mode, m.run, m.metrics ? &*m.metrics : nullptr);

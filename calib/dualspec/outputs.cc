@@ -383,13 +383,29 @@ std::string ReportJson(const CalibrationResult& result) {
   return json.str();
 }
 
+namespace {
+
+std::filesystem::path ReportScript(const OutputOptions& options) {
+  return options.report_script.empty() ? io::FindReportScript("calibration_report.py")
+                                       : std::filesystem::path(options.report_script);
+}
+
+std::string ReportPython(const OutputOptions& options) {
+  return options.python.empty() ? io::DefaultPython() : options.python;
+}
+
+constexpr char kReportSkipHint[] = "set --report_script, or run with --report=false";
+
+}  // namespace
+
+std::string CalibrationReportProblem(const OutputOptions& options) {
+  if (!options.report) return "";
+  return io::ReportToolsProblem(ReportScript(options), ReportPython(options), kReportSkipHint);
+}
+
 std::string RenderReportHtml(const CalibrationResult& result, const OutputOptions& options) {
-  const std::filesystem::path script = options.report_script.empty()
-                                           ? io::FindReportScript("calibration_report.py")
-                                           : std::filesystem::path(options.report_script);
-  const std::string python = options.python.empty() ? io::DefaultPython() : options.python;
-  return io::RenderHtmlReport(ReportJson(result), script, python,
-                              "set --report_script, or run with --report=false");
+  return io::RenderHtmlReport(ReportJson(result), ReportScript(options), ReportPython(options),
+                              kReportSkipHint);
 }
 
 void WriteCalibrationOutputs(const CalibrationResult& result, const std::filesystem::path& out_dir,

@@ -49,6 +49,10 @@ std::string ReportJson(const CalibrationResult& result);
 /// std::runtime_error (with the script's error output) when it fails.
 std::string RenderReportHtml(const CalibrationResult& result, const OutputOptions& options);
 
+/// Why report.html cannot be drawn with these options (io::ReportToolsProblem), for a check
+/// before detection and the solve; "" when it can, or when no report is asked for.
+std::string CalibrationReportProblem(const OutputOptions& options);
+
 /// Writes OUT/camchain.yaml, residuals.csv, corners.vnl, camchain_opencv.yml (options.opencv) and
 /// report.html (options.report). Everything is generated before the first file is written.
 void WriteCalibrationOutputs(const CalibrationResult& result, const std::filesystem::path& out_dir,

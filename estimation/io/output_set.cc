@@ -349,11 +349,13 @@ void OutputSet::Commit() {
       const std::string file_name = it->path().filename().string();
       if (!std::regex_match(file_name, pattern)) continue;
       if (fresh.count(it->path().lexically_relative(out_))) continue;
-      if (!owned.first_line_contains.empty()) {
+      if (!owned.head_contains.empty()) {
         std::ifstream in(it->path());
-        std::string first;
-        std::getline(in, first);
-        if (first.find(owned.first_line_contains) == std::string::npos) continue;
+        bool ours = false;
+        std::string line;
+        for (int n = 0; n < kOwnedHeadLines && !ours && std::getline(in, line); ++n)
+          ours = line.find(owned.head_contains) != std::string::npos;
+        if (!ours) continue;
       }
       stale.push_back(it->path());
     }

@@ -12,13 +12,15 @@ namespace dualspec::io {
 
 /// Files a command writes that an earlier run may have left and this one may not rewrite: the
 /// files directly in `folder` (relative to OUT, "" = OUT itself; not its subfolders) whose name
-/// matches `name_pattern` (ECMAScript regex, whole name) and, when `first_line_contains` is not
-/// empty, whose first line contains it (so a user's own file of that name is never taken).
+/// matches `name_pattern` (ECMAScript regex, whole name) and, when `head_contains` is not empty,
+/// one of whose first kOwnedHeadLines lines contains it (so a user's own file of that name is
+/// never taken).
 struct OwnedFiles {
   std::string folder;
   std::string name_pattern;
-  std::string first_line_contains;
+  std::string head_contains;
 };
+inline constexpr int kOwnedHeadLines = 3;
 
 class OutputSet {
  public:

@@ -92,13 +92,35 @@ ScriptRun RunPythonScript(const std::string& python, const fs::path& script,
   return run;
 }
 
+namespace {
+
+std::string MissingScriptProblem(const fs::path& script, const std::string& skip_hint) {
+  if (!script.empty() && fs::is_regular_file(script)) return "";
+  return "the report script was not found" +
+         (script.empty() ? std::string() : " at " + script.string()) +
+         "; set DUALSPEC_REPORT_SCRIPT_DIR, or " + skip_hint;
+}
+
+}  // namespace
+
+std::string ReportToolsProblem(const fs::path& script, const std::string& python,
+                               const std::string& skip_hint) {
+  if (std::string problem = MissingScriptProblem(script, skip_hint); !problem.empty())
+    return problem;
+  // `python -c "import matplotlib"`: the interpreter and the one module every script needs.
+  const ScriptRun run = RunPythonScript(python, "-c", {"import matplotlib"});
+  if (run.exit_code == 0) return "";
+  const std::string what = run.exit_code == 127 ? "cannot be run" : "cannot import matplotlib";
+  return "the report's Python interpreter " + python + " " + what +
+         ": install python3-matplotlib (Debian), or name an interpreter that has it with "
+         "--python or DUALSPEC_PYTHON, or " +
+         skip_hint;
+}
+
 std::string RenderHtmlReport(const std::string& json, const fs::path& script,
                              const std::string& python, const std::string& skip_hint) {
-  if (script.empty() || !fs::is_regular_file(script)) {
-    throw std::runtime_error("the report script was not found" +
-                             (script.empty() ? std::string() : " at " + script.string()) +
-                             "; set DUALSPEC_REPORT_SCRIPT_DIR, or " + skip_hint);
-  }
+  if (std::string problem = MissingScriptProblem(script, skip_hint); !problem.empty())
+    throw std::runtime_error(problem);
   const TempDir temp;
   const fs::path data = temp.path() / "report.json";
   const fs::path html = temp.path() / "report.html";

@@ -31,6 +31,12 @@ struct ScriptRun {
 ScriptRun RunPythonScript(const std::string& python, const std::filesystem::path& script,
                           const std::vector<std::string>& arguments);
 
+/// Why the report cannot be drawn, checked before the work it reports on (a calibration may
+/// take minutes): the script is missing, or `python` cannot run or cannot import matplotlib.
+/// "" when it can. `skip_hint` (e.g. "run with --report=false") ends the message.
+std::string ReportToolsProblem(const std::filesystem::path& script, const std::string& python,
+                               const std::string& skip_hint);
+
 /// Runs `python script --data JSON --out HTML` in a fresh temporary folder and returns the page.
 /// Throws std::runtime_error with the script's output when it fails; `skip_hint` (e.g. "run with
 /// --report=false") ends the message. Exit code 3 of a script means matplotlib is missing.

@@ -96,6 +96,21 @@ TEST(CalibrateCommandTest, CalibratesTheStereoSamplesAsAPair) {
   EXPECT_NEAR(chain.rig.T_Ci_C0[1].translation().norm(), 0.083, 0.002);
   EXPECT_LT(chain.extras[1].scalars.at("reprojection_rms_px"), 0.3);
   EXPECT_EQ(chain.extras[1].lists.at("T_cn_cnm1_translation_sigma_mm").size(), 3u);
+
+  // A re-run without --format=opencv and the report leaves no camchain_opencv.yml or
+  // report.html of this run's predecessor beside its camchain (a user's own report.html stays).
+  const fs::path own_report = scratch / "own" / "report.html";
+  fs::create_directories(own_report.parent_path());
+  std::ofstream(own_report) << "<html><title>my notes</title></html>\n";
+  for (const fs::path& folder : {out, own_report.parent_path()}) {
+    const ToolRun rerun = RunTool("calibrate --images=" + set.string() +
+                                      " --out=" + folder.string() + " --report=false --threads=2",
+                                  scratch / "rerun.txt");
+    ASSERT_EQ(rerun.exit_code, 0) << rerun.output;
+  }
+  EXPECT_FALSE(fs::exists(out / "camchain_opencv.yml"));
+  EXPECT_FALSE(fs::exists(out / "report.html"));
+  EXPECT_TRUE(fs::exists(own_report));
 }
 
 TEST(CalibrateCommandTest, OneFolderCalibratesThatCameraAlone) {
@@ -124,6 +139,29 @@ TEST(CalibrateCommandTest, UnpairedStemsAreAWarning) {
   ASSERT_EQ(run.exit_code, 0) << run.output;
   EXPECT_NE(run.output.find("only in visible/"), std::string::npos) << run.output;
   EXPECT_NE(run.output.find("05"), std::string::npos);
+}
+
+TEST(CalibrateCommandTest, AReportThatCannotBeDrawnFailsBeforeAnyWork) {
+  // No interpreter, or no script: said at once (not after detection and the solve), exit 1,
+  // nothing written; the message says how to skip the report.
+  DUALSPEC_REQUIRE_SHARED_DATA("opencv_stereo_9x6");
+  const fs::path scratch = testing::ScratchDir("no_report_tools");
+  const fs::path set = StereoSet(shared_data_dir, scratch / "set", kAllStems);
+  const fs::path out = scratch / "out";
+  for (const auto& [flag, message] :
+       {std::make_pair(std::string("--python=/nonexistent/python3"),
+                       std::string("/nonexistent/python3 cannot be run")),
+        std::make_pair("--report_script=" + (scratch / "missing.py").string(),
+                       std::string("the report script was not found"))}) {
+    const ToolRun run =
+        RunTool("calibrate --images=" + set.string() + " --out=" + out.string() + " " + flag,
+                scratch / "log");
+    EXPECT_EQ(run.exit_code, 1) << run.output;
+    EXPECT_NE(run.output.find(message), std::string::npos) << run.output;
+    EXPECT_NE(run.output.find("--report=false"), std::string::npos) << run.output;
+    EXPECT_EQ(run.output.find("detecting"), std::string::npos) << "detection ran:\n" << run.output;
+    EXPECT_FALSE(fs::exists(out));
+  }
 }
 
 TEST(CalibrateCommandTest, BadInputFailsWithoutOutput) {
