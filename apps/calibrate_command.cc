@@ -94,9 +94,9 @@ int Run() {
   calib::ImageSetDetectionOptions detection;
   if (!ParsePolarity(FLAGS_thermal_polarity, &detection.camera[1].polarity))
     return UsageError("--thermal_polarity must be auto, normal or inverted");
-  const int threads = FLAGS_threads > 0
-                          ? FLAGS_threads
-                          : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  const std::optional<int> worker_threads = WorkerThreads(FLAGS_threads);
+  if (!worker_threads) return UsageError("--threads must be >= 0 (0 = every core)");
+  const int threads = *worker_threads;
   detection.num_threads = threads;
   options.min_coverage = FLAGS_min_coverage;
   options.robust_loss_px = FLAGS_robust_loss_px;
@@ -138,10 +138,15 @@ int Run() {
   detection.progress = [terminal](const calib::DetectionProgress& p) {
     const int step = std::max(1, p.total / 10);
     if (!terminal && p.done % step != 0 && p.done != p.total) return;
-    std::cerr << (terminal ? "\r" : "") << "detecting " << p.done << "/" << p.total << ": visible "
-              << p.found[0] << "/" << p.images[0] << " found, thermal " << p.found[1] << "/"
-              << p.images[1] << " found" << (!terminal || p.done == p.total ? "\n" : "")
-              << std::flush;
+    std::cerr << (terminal ? "\r" : "") << "detecting " << p.done << "/" << p.total << ":";
+    const char* separator = " ";
+    for (int camera = 0; camera < 2; ++camera) {
+      if (p.images[camera] == 0) continue;  // a one-camera set: no "visible 0/0"
+      std::cerr << separator << (camera == 0 ? "visible " : "thermal ") << p.found[camera] << "/"
+                << p.images[camera] << " found";
+      separator = ", ";
+    }
+    std::cerr << (!terminal || p.done == p.total ? "\n" : "") << std::flush;
   };
   const std::vector<calib::BoardObservation> observations = calib::DetectImageSet(set, detection);
   std::cerr << calib::SummarizeDetections(observations) << "\n";
@@ -187,6 +192,7 @@ int Run() {
 DUALSPEC_REGISTER_COMMAND(
     calibrate, "calibrate", "calibrate a visible + thermal camera pair from checkerboard images",
     "dualspec calibrate --images SET --out OUT [--model radtan5|radtan4|equidistant]\n"
+    "    [--thermal_model radtan5|radtan4|equidistant] [--uncertainty_range_m 2] [--threads N]\n"
     "    [--min_coverage 0.4] [--board FILE] [--format kalibr|opencv] [--robust_loss_px 1]\n"
     "    [--outlier_k 3] [--thermal_polarity auto|normal|inverted] [--report=false]\n\n"
     "Detects the board in SET/visible/<stem>.* and SET/thermal/<stem>.* (same stem = same\n"

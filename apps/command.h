@@ -2,10 +2,13 @@
 // and registers itself with DUALSPEC_REGISTER_COMMAND; main.cc dispatches and prints help.
 #pragma once
 
+#include <algorithm>
 #include <filesystem>
 #include <functional>
 #include <iostream>
+#include <optional>
 #include <string>
+#include <thread>
 #include <vector>
 
 namespace dualspec::app {
@@ -34,6 +37,12 @@ inline int UsageError(const std::string& command, const std::string& problem) {
   std::cerr << "dualspec " << command << ": " << problem << ". See `dualspec " << command
             << " --help`.\n";
   return kExitUsage;
+}
+
+/// --threads: a count, 0 = every core; std::nullopt (a usage error) when negative.
+inline std::optional<int> WorkerThreads(int flag) {
+  if (flag < 0) return std::nullopt;
+  return flag > 0 ? flag : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
 }
 
 /// Checked before any work: "--out '<out>' exists and is not a folder" (a usage error), else "".

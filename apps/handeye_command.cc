@@ -84,9 +84,9 @@ int Run() {
   options.robust_loss_px = FLAGS_robust_loss_px;
   options.pairs.min_pair_rotation_deg = FLAGS_handeye_min_pair_rotation_deg;
   options.max_median_view_rms_px = FLAGS_handeye_max_rms_px;
-  const int threads = FLAGS_threads > 0
-                          ? FLAGS_threads
-                          : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  const std::optional<int> worker_threads = WorkerThreads(FLAGS_threads);
+  if (!worker_threads) return UsageError("--threads must be >= 0 (0 = every core)");
+  const int threads = *worker_threads;
   options.num_threads = threads;
 
   // Every input is read and checked before anything is detected or written.

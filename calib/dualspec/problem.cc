@@ -9,12 +9,14 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <map>
 #include <numeric>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/core/eigen.hpp>
 #include <opencv2/imgproc.hpp>
 #include <optional>
+#include <regex>
 #include <set>
 #include <sstream>
 #include <tuple>
@@ -296,6 +298,24 @@ class DualProblem {
       if (found[c] == 0) {
         why << ". No board was detected: check the board size in board.yaml (" << board_.cols << "x"
             << board_.rows << " inner corners) and the images";
+        // The detector names the grid it did see ("found a 9x6 pattern"): the likely size.
+        std::map<std::string, int> seen;
+        static const std::regex kSeen("found a ([0-9]+x[0-9]+) pattern");
+        for (const ImageReport& image : result_.images) {
+          std::smatch match;
+          if (image.camera == c && std::regex_search(image.reason, match, kSeen)) ++seen[match[1]];
+        }
+        const auto most =
+            std::max_element(seen.begin(), seen.end(),
+                             [](const auto& a, const auto& b) { return a.second < b.second; });
+        if (most != seen.end()) {
+          const std::string size = most->first;
+          const std::string cols = size.substr(0, size.find('x')),
+                            rows = size.substr(size.find('x') + 1);
+          why << "; " << most->second << " image" << (most->second == 1 ? " shows" : "s show")
+              << " a " << size << " grid of inner corners: try cols: " << cols << ", rows: " << rows
+              << " (or cols: " << rows << ", rows: " << cols << ")";
+        }
       } else if (wrong_count[c] == found[c]) {
         why << ". Every detection has the wrong number of corners: check board.yaml";
       } else {

@@ -262,7 +262,11 @@ void WriteCamchain(const std::filesystem::path& file, const Camchain& camchain) 
     };
     for (const auto& [key, value] : extras.scalars) {
       check_key(key);
-      yaml.Number(1, key, value);
+      // Counts (num_views_used: 20, not 20.0).
+      if (key.rfind("num_", 0) == 0 && std::abs(value) < 9e15 && value == std::round(value))
+        yaml.Integer(1, key, static_cast<int64_t>(value));
+      else
+        yaml.Number(1, key, value);
     }
     for (const auto& [key, values] : extras.lists) {
       check_key(key);

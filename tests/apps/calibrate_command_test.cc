@@ -191,7 +191,7 @@ TEST(CalibrateCommandTest, BadInputFailsWithoutOutput) {
          WriteBoard(set, 7, 5, 0.025);
          return set;
        },
-       2, "board"},
+       2, "grid of inner corners: try cols: 9, rows: 6"},
       {"no_detections",
        [](const fs::path& dir) {
          const fs::path set = dir / "set";
@@ -243,7 +243,8 @@ TEST(CalibrateCommandTest, WrongCommandLineIsAUsageError) {
   for (const std::string args :
        {"calibrate --out=x", "calibrate --images=x", "calibrate --images=x --out=y --model=fisheye",
         "calibrate --images=x --out=y --format=matlab",
-        "calibrate --images=x --out=y --thermal_model=fisheye"}) {
+        "calibrate --images=x --out=y --thermal_model=fisheye",
+        "calibrate --images=x --out=y --threads=-3"}) {
     const ToolRun run = RunTool(args, scratch / "log.txt");
     EXPECT_EQ(run.exit_code, 64) << args << "\n" << run.output;
   }
