@@ -498,8 +498,7 @@ class DualProblem {
                  "ambiguous";
       if (pairs.empty()) {
         warning << "; use a board with an odd number of inner corners along exactly one side";
-        result_.warnings.push_back(warning.str());
-        LOG(WARNING) << result_.warnings.back();
+        result_.warnings.push_back(warning.str());  // printed with the summary
         return;
       }
       symmetric_warning_ = warning.str();
@@ -580,8 +579,7 @@ class DualProblem {
     } else {
       warning << ". Give the thermal polarity to make the order certain";
     }
-    result_.warnings.push_back(warning.str());
-    LOG(WARNING) << result_.warnings.back();
+    result_.warnings.push_back(warning.str());  // printed with the summary
   }
 
   void InitializeExtrinsicAndPoses() {
