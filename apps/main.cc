@@ -8,6 +8,7 @@
 #include <exception>
 #include <fstream>
 #include <iostream>
+#include <new>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -196,6 +197,11 @@ int main(int argc, char** argv) {
   } catch (const dualspec::io::InputError& e) {
     std::cerr << "dualspec " << command->name << ": error: " << e.what() << "\n";
     return kExitBadInput;
+  } catch (const std::bad_alloc&) {
+    std::cerr << "dualspec " << command->name
+              << ": error: out of memory. The input (or --duration) is too large for the memory "
+                 "this process may use. Free memory, or split the input\n";
+    return kExitFailure;
   } catch (const std::exception& e) {
     std::cerr << "dualspec " << command->name
               << ": error: " << dualspec::io::WithoutStagingFolders(e.what()) << "\n";
