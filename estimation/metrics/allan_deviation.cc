@@ -3,9 +3,12 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <iomanip>
 #include <limits>
 #include <sstream>
 #include <stdexcept>
+
+#include "estimation/io/numbers.h"
 
 namespace dualspec {
 namespace {
@@ -18,6 +21,13 @@ constexpr int64_t kMinClusters = 4;
 constexpr int kReweightIterations = 8;
 
 int64_t Clusters(size_t samples, int64_t m) { return static_cast<int64_t>(samples) / m; }
+
+// Three significant digits ("0.00251", "1.19e-05"), for messages.
+std::string FormatSignificant(double value) {
+  std::ostringstream text;
+  text << std::setprecision(3) << value;
+  return text.str();
+}
 
 // Weighted least squares on the columns in `mask` (bit j: column j); false when a coefficient
 // comes out negative.
@@ -180,6 +190,50 @@ AllanNoiseFit FitAllanNoise(const AllanCurve& curve) {
   return fit;
 }
 
+AllanStaticCheck CheckStatic(const AllanCurve& curve, const AllanNoiseFit& fit,
+                             const std::vector<double>& y, double sample_period_s) {
+  AllanStaticCheck check;
+  check.no_white_noise = fit.points_used > 0 && !(fit.white_noise_density > 0.0);
+  // The spread of the 1 s averages.
+  const size_t per_second = static_cast<size_t>(std::llround(1.0 / sample_period_s));
+  if (per_second >= 1 && y.size() >= 2 * per_second) {
+    double lowest = std::numeric_limits<double>::infinity();
+    double highest = -lowest;
+    for (size_t start = 0; start + per_second <= y.size(); start += per_second) {
+      double sum = 0.0;
+      for (size_t i = start; i < start + per_second; ++i) sum += y[i];
+      const double mean = sum / static_cast<double>(per_second);
+      lowest = std::min(lowest, mean);
+      highest = std::max(highest, mean);
+    }
+    check.one_second_mean_span = highest - lowest;
+  }
+  // The first decade the fit uses: m = 10 to 100, or to the longest m with enough clusters.
+  size_t a = curve.tau_s.size(), b = curve.tau_s.size();
+  for (size_t i = 0; i < curve.tau_s.size(); ++i) {
+    if (Clusters(curve.samples, curve.cluster_size[i]) < kMinClusters) break;
+    if (a == curve.tau_s.size()) {
+      if (curve.cluster_size[i] >= kMinFitClusterSize) a = i;
+    } else if (curve.cluster_size[i] <= 10 * curve.cluster_size[a]) {
+      b = i;
+    }
+  }
+  if (a == curve.tau_s.size() || b == curve.tau_s.size() || !(curve.deviation[a] > 0.0) ||
+      !(curve.deviation[b] > 0.0))
+    return check;
+  check.tested = true;
+  check.tau_short_s = curve.tau_s[a];
+  check.tau_long_s = curve.tau_s[b];
+  check.deviation_short = curve.deviation[a];
+  check.deviation_long = curve.deviation[b];
+  const double decades = std::log(check.tau_long_s / check.tau_short_s);
+  check.slope = std::log(check.deviation_long / check.deviation_short) / decades;
+  check.slope_sigma =
+      std::hypot(curve.relative_uncertainty[a], curve.relative_uncertainty[b]) / decades;
+  check.rising = check.slope > kStaticSlopeSigmas * check.slope_sigma;
+  return check;
+}
+
 ImuNoiseParams ImuAllanAnalysis::KalibrFigures() const {
   ImuNoiseParams p;
   p.update_rate_hz = sample_period_s > 0.0 ? 1.0 / sample_period_s : 0.0;
@@ -236,6 +290,40 @@ ImuAllanAnalysis AnalyzeImuNoise(const std::vector<ImuSample>& imu, int points_p
     analysis.curves[axis] =
         OverlappingAllanDeviation(y, analysis.sample_period_s, points_per_decade);
     analysis.fits[axis] = FitAllanNoise(analysis.curves[axis]);
+    analysis.static_checks[axis] =
+        CheckStatic(analysis.curves[axis], analysis.fits[axis], y, analysis.sample_period_s);
+  }
+  // One clause per moving axis, after a first sentence that says what the figures mean.
+  std::ostringstream rising, flat;
+  for (int axis = 0; axis < 6; ++axis) {
+    const AllanStaticCheck& c = analysis.static_checks[axis];
+    if (!c.Moved()) continue;
+    const std::string name =
+        std::string(axis < 3 ? "gyroscope " : "accelerometer ") + "xyz"[axis % 3];
+    const char* unit = axis < 3 ? " rad/s" : " m/s^2";
+    std::ostringstream& out = c.rising ? rising : flat;
+    out << (out.tellp() > 0 ? "; " : "") << name;
+    if (c.rising) {
+      out << " from " << FormatSignificant(c.deviation_short) << unit
+          << " at tau = " << c.tau_short_s << " s to " << FormatSignificant(c.deviation_long)
+          << unit << " at " << c.tau_long_s << " s (slope " << (c.slope >= 0.0 ? "+" : "")
+          << io::FormatFixed(c.slope, 2) << " +- " << io::FormatFixed(c.slope_sigma, 2) << ")";
+    }
+    out << ", its 1 s averages spanning " << FormatSignificant(c.one_second_mean_span) << unit;
+  }
+  if (rising.tellp() > 0 || flat.tellp() > 0) {
+    std::string why = "the IMU moved during the log. ";
+    if (rising.tellp() > 0)
+      why +=
+          "Where a static IMU's Allan deviation falls with slope -1/2 (white noise, the "
+          "first decade of the fit), it rises: " +
+          rising.str() + ". ";
+    if (flat.tellp() > 0)
+      why += "The fit finds no white noise (N = 0, which no real sensor has): " + flat.str() + ". ";
+    throw std::invalid_argument(
+        why +
+        "Motion is not noise, so the figures would be meaningless; record a static log (the "
+        "IMU still, an hour or more) and run imu-noise on that");
   }
   return analysis;
 }

@@ -67,6 +67,38 @@ AllanNoiseFit FitAllanNoise(const AllanCurve& curve);
 /// Bias instability B from a minimum deviation: sigma_min / sqrt(2 ln 2 / pi).
 double BiasInstabilityFromMinimum(double min_deviation);
 
+/// Whether one axis looks static (docs/imu-noise.md, "Static check"). Over the first decade the
+/// fit uses (tau = 10 tau0 to 100 tau0), white noise dominates a static IMU's curve, which falls
+/// there (slope -1/2; the flicker floor flattens it, and only a random walk whose crossover
+/// sqrt(3) N / K lies below 32 tau0 could make it rise: 0.16 s at 200 Hz, where real IMUs have
+/// 10 s and more). Motion adds variance growing with tau, so the curve is flat or rising there.
+struct AllanStaticCheck {
+  bool tested = false;           ///< the curve reaches past the decade's start with 4 clusters
+  double tau_short_s = 0.0;      ///< 10 tau0
+  double tau_long_s = 0.0;       ///< 100 tau0 (or the longest tau with 4 clusters, if shorter)
+  double deviation_short = 0.0;  ///< sigma(tau_short_s)
+  double deviation_long = 0.0;   ///< sigma(tau_long_s)
+  /// d log(sigma) / d log(tau) between the two, and its 1-sigma from the points' relative
+  /// uncertainties (taken as independent: the overlapping points are positively correlated, so
+  /// this overstates it, and the test errs towards accepting a log).
+  double slope = 0.0;
+  double slope_sigma = 0.0;
+  /// The slope is above 0 by more than kStaticSlopeSigmas of its sigma: the curve rises where a
+  /// static IMU's falls.
+  bool rising = false;
+  /// The fit found no white noise (N = 0), which every real sensor has.
+  bool no_white_noise = false;
+  /// Largest minus smallest of the signal's 1 s averages (whole seconds of the log): evidence
+  /// for the message (a static IMU's stay within a few N / sqrt(1 s) of each other).
+  double one_second_mean_span = 0.0;
+
+  bool Moved() const { return rising || no_white_noise; }
+};
+
+/// How many sigmas above 0 the slope of AllanStaticCheck must be to call the log moving (a static
+/// IMU's slope is at most 0: one-sided probability 3e-7 per axis of refusing a static log).
+inline constexpr double kStaticSlopeSigmas = 5.0;
+
 /// The analysis of a static IMU log.
 struct ImuAllanAnalysis {
   size_t samples = 0;
@@ -76,6 +108,7 @@ struct ImuAllanAnalysis {
   /// Axes in the order gyro x, y, z, accelerometer x, y, z; all curves share their taus.
   std::array<AllanCurve, 6> curves;
   std::array<AllanNoiseFit, 6> fits;
+  std::array<AllanStaticCheck, 6> static_checks;
 
   /// Kalibr's four figures, each the mean over the sensor's three axes; update_rate_hz from the
   /// median interval.
@@ -88,9 +121,15 @@ struct ImuAllanAnalysis {
 /// Minimum log length AnalyzeImuNoise accepts, s.
 inline constexpr double kMinAllanLogSeconds = 60.0;
 
+/// The static check of one axis: its curve, its fit and its samples (taken every
+/// sample_period_s).
+AllanStaticCheck CheckStatic(const AllanCurve& curve, const AllanNoiseFit& fit,
+                             const std::vector<double>& y, double sample_period_s);
+
 /// The Allan analysis of every axis. Throws std::invalid_argument (what the problem is and what
-/// to do) when the log is shorter than kMinAllanLogSeconds, or more than 1% of its intervals are
-/// irregular (the estimator assumes uniform sampling).
+/// to do) when the log is shorter than kMinAllanLogSeconds, when more than 1% of its intervals
+/// are irregular (the estimator assumes uniform sampling), or when an axis fails its static check
+/// (the IMU moved: naming the axes and the evidence).
 ImuAllanAnalysis AnalyzeImuNoise(const std::vector<ImuSample>& imu, int points_per_decade = 10);
 
 }  // namespace dualspec

@@ -116,6 +116,12 @@ TEST(ImuNoiseCommandTest, MissingMatplotlibSkipsThePlotOnly) {
 TEST(ImuNoiseCommandTest, BadInputExitsNonZeroAndWritesNothing) {
   const fs::path dir = testing::ScratchDir("bad");
   const fs::path short_ds = SimulateStatic(dir, 30.0);
+  // A moving log: the simulated 110 s rendezvous flight.
+  const fs::path flight = dir / "flight";
+  ASSERT_EQ(RunTool("simulate --scenario=nominal --seed=1 --out='" + flight.string() + "'",
+                    dir / "simulate_flight.log")
+                .exit_code,
+            0);
   const fs::path broken = dir / "broken.csv";
   {
     std::ofstream(broken) << "#timestamp [ns],w_RS_S_x,w_RS_S_y,w_RS_S_z [rad s^-1],a_RS_S_x,"
@@ -130,6 +136,8 @@ TEST(ImuNoiseCommandTest, BadInputExitsNonZeroAndWritesNothing) {
     std::string message;
   } cases[] = {
       {"imu-noise --imu='" + short_ds.string() + "' " + out, 2, "at least 60 s"},
+      {"imu-noise --imu='" + flight.string() + "' " + out, 2, "the IMU moved during the log"},
+      {"imu-noise --imu='" + flight.string() + "' " + out, 2, "record a static log"},
       {"imu-noise --imu='" + (dir / "none.csv").string() + "' " + out, 2, "none.csv"},
       {"imu-noise --imu='" + broken.string() + "' " + out, 2, "broken.csv:3"},
       {"imu-noise " + out, 64, "--imu is required"},

@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <random>
 #include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "estimation/sim/imu_synthesis.h"
@@ -195,6 +196,126 @@ TEST(AllanDeviationTest, StaticScenarioGivesTheSensorsYamlFigures) {
   EXPECT_NEAR(
       kalibr.accelerometer_random_walk / truth.accelerometer_random_walk, 1.0,
       ToleranceK(d, truth.accelerometer_noise_density, truth.accelerometer_random_walk) / root3);
+}
+
+// Adds bias instability B to every axis of a sensor (gyro or accel): flicker noise, synthesised as
+// a sum of Gauss-Markov processes with correlation times a decade apart (1 s to 1000 s), each of
+// a stationary sigma whose Allan-deviation peak (0.62 sigma at tau = 1.9 T) is the flicker
+// floor 0.664 B. The sum gives a flat bottom of about that height from a few seconds on.
+void AddBiasInstability(double B, bool gyro, double rate_hz, std::mt19937_64* rng,
+                        std::vector<ImuSample>* imu) {
+  std::normal_distribution<double> normal(0.0, 1.0);
+  const double sigma = 0.6643 * B / 0.62;
+  const double dt = 1.0 / rate_hz;
+  for (double T : {1.0, 10.0, 100.0, 1000.0}) {
+    const double phi = std::exp(-dt / T);
+    const double drive = sigma * std::sqrt(1.0 - phi * phi);
+    Eigen::Vector3d x(sigma * normal(*rng), sigma * normal(*rng), sigma * normal(*rng));
+    for (ImuSample& sample : *imu) {
+      (gyro ? sample.gyro : sample.accel) += x;
+      x = phi * x + drive * Eigen::Vector3d(normal(*rng), normal(*rng), normal(*rng));
+    }
+  }
+}
+
+struct ImuGrade {
+  const char* name;
+  double rate_hz;
+  ImuNoiseParams noise;
+  double gyro_bias_instability;   // rad/s
+  double accel_bias_instability;  // m/s^2
+};
+
+// Realistic figures: a mid-grade MEMS (the simulator's), a consumer MEMS whose flicker floor
+// comes early (20 deg/h, 100 ug), and a tactical-grade IMU (0.15 deg/sqrt(h), 0.5 deg/h; 0.06
+// m/s/sqrt(h), 50 ug), each with white noise, random walk and bias instability.
+std::vector<ImuGrade> RealisticImus() {
+  ImuGrade mems{"mid-grade MEMS", 200.0, {}, 2.4e-5, 4e-4};
+  mems.noise.gyroscope_noise_density = 1.7e-4;
+  mems.noise.gyroscope_random_walk = 2.0e-5;
+  mems.noise.accelerometer_noise_density = 2.0e-3;
+  mems.noise.accelerometer_random_walk = 3.0e-4;
+  ImuGrade consumer{"consumer MEMS", 100.0, {}, 1e-4, 1e-3};
+  consumer.noise.gyroscope_noise_density = 8.7e-5;
+  consumer.noise.gyroscope_random_walk = 4e-6;
+  consumer.noise.accelerometer_noise_density = 4e-3;
+  consumer.noise.accelerometer_random_walk = 1e-4;
+  ImuGrade tactical{"tactical", 200.0, {}, 2.4e-6, 4.9e-4};
+  tactical.noise.gyroscope_noise_density = 4.4e-5;
+  tactical.noise.gyroscope_random_walk = 1e-7;
+  tactical.noise.accelerometer_noise_density = 1e-3;
+  tactical.noise.accelerometer_random_walk = 1e-5;
+  std::vector<ImuGrade> grades = {mems, consumer, tactical};
+  for (ImuGrade& g : grades) g.noise.update_rate_hz = g.rate_hz;
+  return grades;
+}
+
+TEST(AllanDeviationTest, StaticCheckAcceptsStaticLogsOfRealisticImus) {
+  // Ten minutes of each grade, three seeds: the check passes, the first fitted decade falls (the
+  // slope is negative by many of its sigmas) and N comes back.
+  for (const ImuGrade& grade : RealisticImus()) {
+    for (uint64_t seed : {1, 2, 3}) {
+      std::vector<ImuSample> imu = StaticLog(grade.rate_hz, 600.0, grade.noise, seed);
+      std::mt19937_64 rng(100 + seed);
+      AddBiasInstability(grade.gyro_bias_instability, true, grade.rate_hz, &rng, &imu);
+      AddBiasInstability(grade.accel_bias_instability, false, grade.rate_hz, &rng, &imu);
+      ImuAllanAnalysis analysis;
+      ASSERT_NO_THROW(analysis = AnalyzeImuNoise(imu)) << grade.name << " seed " << seed;
+      for (int axis = 0; axis < 6; ++axis) {
+        const AllanStaticCheck& check = analysis.static_checks[axis];
+        const double N = axis < 3 ? grade.noise.gyroscope_noise_density
+                                  : grade.noise.accelerometer_noise_density;
+        if (seed == 1)
+          std::printf("%s axis %d: slope %.3f +- %.3f (%.2f to %.2f s), N %+.1f%%\n", grade.name,
+                      axis, check.slope, check.slope_sigma, check.tau_short_s, check.tau_long_s,
+                      100 * (analysis.fits[axis].white_noise_density / N - 1));
+        EXPECT_TRUE(check.tested);
+        EXPECT_FALSE(check.Moved());
+        EXPECT_LT(check.slope, -kStaticSlopeSigmas * check.slope_sigma)
+            << grade.name << " axis " << axis;
+        EXPECT_NEAR(analysis.fits[axis].white_noise_density / N, 1.0, 0.1)
+            << grade.name << " axis " << axis;
+      }
+    }
+  }
+}
+
+TEST(AllanDeviationTest, RefusesAMovingLog) {
+  // The simulated rendezvous (110 s): arm sway, vibration and the approach's rotations and
+  // accelerations. Each gyro axis's curve rises over the first fitted decade.
+  const SimulatedRendezvous sim = SimulateRendezvous(RendezvousScenario::kNominal, 1, {});
+  const std::vector<ImuSample>& imu = sim.dataset.imu;
+  std::vector<double> gyro_x(imu.size());
+  for (size_t k = 0; k < imu.size(); ++k) gyro_x[k] = imu[k].gyro.x();
+  const AllanCurve curve = OverlappingAllanDeviation(gyro_x, 0.005);
+  const AllanStaticCheck check = CheckStatic(curve, FitAllanNoise(curve), gyro_x, 0.005);
+  EXPECT_TRUE(check.tested);
+  EXPECT_DOUBLE_EQ(check.tau_short_s, 0.05);
+  EXPECT_DOUBLE_EQ(check.tau_long_s, 0.5);
+  EXPECT_GT(check.slope, kStaticSlopeSigmas * check.slope_sigma);
+  EXPECT_TRUE(check.Moved());
+  try {
+    AnalyzeImuNoise(imu);
+    ADD_FAILURE() << "a moving log was analysed";
+  } catch (const std::invalid_argument& e) {
+    const std::string what = e.what();
+    for (const char* part :
+         {"moved", "gyroscope x from", "slope +", "1 s averages spanning", "record a static log"})
+      EXPECT_NE(what.find(part), std::string::npos) << part << " in: " << what;
+  }
+}
+
+TEST(AllanDeviationTest, StaticCheckRefusesAPureRandomWalk) {
+  // A pure random walk (no white noise at all): the fit finds N = 0, and the curve rises.
+  std::mt19937_64 rng(9);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  std::vector<double> walk(20000);
+  double b = 0.0;
+  for (double& y : walk) y = (b += 1e-3 * normal(rng));
+  const AllanCurve curve = OverlappingAllanDeviation(walk, 0.01);
+  const AllanStaticCheck check = CheckStatic(curve, FitAllanNoise(curve), walk, 0.01);
+  EXPECT_TRUE(check.no_white_noise);
+  EXPECT_TRUE(check.rising);
 }
 
 TEST(AllanDeviationTest, RejectsUnusableLogs) {
