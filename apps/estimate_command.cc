@@ -16,6 +16,7 @@
 #include "estimation/filter/ekf_runner.h"
 #include "estimation/io/asl_dataset.h"
 #include "estimation/io/atomic_file.h"
+#include "estimation/io/numbers.h"
 #include "estimation/io/output_set.h"
 #include "estimation/metrics/trajectory_metrics.h"
 #include "estimation/smoother/smoother_run.h"
@@ -70,9 +71,9 @@ void PrintCounts(const filter::EkfRunResult& run, const io::AslDataset& ds) {
   }
   std::printf("  initialisations: %d, warnings: %d\n", c.initialisations, c.warnings);
   if (c.static_start)
-    std::printf("  static start: at rest until %.3f s, %d zero-velocity updates (%d rejected)\n",
-                1e-9 * static_cast<double>(c.static_start_end_ns), c.zero_velocity_updates,
-                c.zero_velocity_rejected);
+    std::printf("  static start: at rest until %s s, %d zero-velocity updates (%d rejected)\n",
+                io::FormatNanosecondsAsSeconds(c.static_start_end_ns).c_str(),
+                c.zero_velocity_updates, c.zero_velocity_rejected);
 }
 
 void PrintMetrics(const metrics::EkfMetrics& m) {

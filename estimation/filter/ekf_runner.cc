@@ -14,6 +14,7 @@
 #include "estimation/filter/thesis_ekf.h"
 #include "estimation/io/atomic_file.h"
 #include "estimation/io/error.h"
+#include "estimation/io/numbers.h"
 #include "estimation/io/tum.h"
 
 namespace dualspec::filter {
@@ -31,12 +32,6 @@ ImuSample Interpolate(const ImuSample& a, const ImuSample& b, int64_t t_ns) {
 }
 
 bool IsPositiveFinite(double x) { return std::isfinite(x) && x > 0.0; }
-
-std::string FormatSeconds(int64_t t_ns) {
-  char buf[64];
-  std::snprintf(buf, sizeof(buf), "%.9f", 1e-9 * static_cast<double>(t_ns));
-  return buf;
-}
 
 void AppendNumber(std::string* line, double x) {
   char buf[40];
@@ -144,13 +139,15 @@ void StreamingEkf::PushImu(const ImuSample& sample) {
   ++counts.imu_samples;
   if (!sample.gyro.allFinite() || !sample.accel.allFinite()) {
     ++counts.imu_rejected;
-    Warn("IMU sample at " + FormatSeconds(sample.t_ns) + " s is not finite: dropped");
+    Warn("IMU sample at " + io::FormatNanosecondsAsSeconds(sample.t_ns) +
+         " s is not finite: dropped");
     return;
   }
   if (have_newest_imu_ && sample.t_ns <= newest_imu_ns_) {
     ++counts.imu_rejected;
-    Warn("IMU sample at " + FormatSeconds(sample.t_ns) + " s does not follow the previous one (" +
-         FormatSeconds(newest_imu_ns_) + " s): dropped");
+    Warn("IMU sample at " + io::FormatNanosecondsAsSeconds(sample.t_ns) +
+         " s does not follow the previous one (" + io::FormatNanosecondsAsSeconds(newest_imu_ns_) +
+         " s): dropped");
     return;
   }
   if (have_newest_imu_) {
@@ -158,7 +155,8 @@ void StreamingEkf::PushImu(const ImuSample& sample) {
     if (gap > gap_threshold_ns_) {
       ++counts.imu_gaps;
       counts.imu_max_gap_ns = std::max(counts.imu_max_gap_ns, gap);
-      Warn("IMU gap of " + FormatSeconds(gap) + " s before " + FormatSeconds(sample.t_ns) +
+      Warn("IMU gap of " + io::FormatNanosecondsAsSeconds(gap) + " s before " +
+           io::FormatNanosecondsAsSeconds(sample.t_ns) +
            " s: bridged with the noise of the whole gap");
     }
   }
@@ -278,9 +276,10 @@ void StreamingEkf::ConfirmStaticStart(const io::VoMeasurement& row) {
     }
     // Moving, or one of the two rows is an outlier: twice in a row is motion.
     if (++confirm_failures_ >= 2 && ekf_ != nullptr && ekf_->Initialized()) {
-      AbandonStaticStart(prev_imu_.t_ns, "two VO rows " +
-                                             FormatSeconds(row.t_ns - rest_reference_ns_) +
-                                             " s apart disagree with the rest");
+      AbandonStaticStart(prev_imu_.t_ns,
+                         "two VO rows " +
+                             io::FormatNanosecondsAsSeconds(row.t_ns - rest_reference_ns_) +
+                             " s apart disagree with the rest");
       return;
     }
   }
@@ -303,7 +302,8 @@ void StreamingEkf::ApplyStaticStart(const ImuSample& sample) {
   ++counts.zero_velocity_rejected;
   char nis_text[32];
   std::snprintf(nis_text, sizeof(nis_text), "%.1f", nis);
-  AbandonStaticStart(prev_imu_.t_ns, "zero-velocity update at " + FormatSeconds(sample.t_ns) +
+  AbandonStaticStart(prev_imu_.t_ns, "zero-velocity update at " +
+                                         io::FormatNanosecondsAsSeconds(sample.t_ns) +
                                          " s rejected by the gate (NIS " + nis_text + ")");
 }
 
@@ -320,7 +320,8 @@ void StreamingEkf::AbandonStaticStart(int64_t last_static_ns, const std::string&
   const InitPrior& prior = options_.prior;
   ekf_->InflateCovariance(kVel, prior.velocity_sigma);
   ekf_->InflateCovariance(kBa, prior.accel_bias_sigma);
-  Warn(why + ": the static start ends at " + FormatSeconds(result_.counts.static_start_end_ns) +
+  Warn(why + ": the static start ends at " +
+       io::FormatNanosecondsAsSeconds(result_.counts.static_start_end_ns) +
        " s (velocity and accelerometer bias sigma re-opened)");
 }
 
@@ -434,7 +435,7 @@ void StreamingEkf::HandleGroup(const std::vector<io::VoMeasurement>& rows,
           AbandonStaticStart(prev_imu_.t_ns, "2 VO rows in a row rejected by the gate at rest");
           if (InitializeFromVo(row, sample_at_t, &tilt_nis) == VoStatus::kUsedForInit) {
             Warn("re-initialised from vo" + std::to_string(row.camera) + " at " +
-                 FormatSeconds(row.t_ns) + " s");
+                 io::FormatNanosecondsAsSeconds(row.t_ns) + " s");
             r.status = VoStatus::kUsedForInit;
             results.push_back(r);
             continue;
@@ -445,7 +446,8 @@ void StreamingEkf::HandleGroup(const std::vector<io::VoMeasurement>& rows,
             InitializeFromVo(row, sample_at_t, &tilt_nis) == VoStatus::kUsedForInit) {
           Warn(std::to_string(options_.reinit_after_rejections) +
                " consecutive VO rows rejected by the gate: re-initialised from vo" +
-               std::to_string(row.camera) + " at " + FormatSeconds(row.t_ns) + " s");
+               std::to_string(row.camera) + " at " + io::FormatNanosecondsAsSeconds(row.t_ns) +
+               " s");
           r.status = VoStatus::kUsedForInit;
         }
       } else if (r.status == VoStatus::kAccepted) {
@@ -613,8 +615,8 @@ void WriteEkfOutputs(const std::filesystem::path& out_dir, const EkfRunResult& r
           run.warnings.empty() ? std::string() : " (" + run.warnings.front() + ")";
       throw io::OutputError(out_dir / (state_finite ? "sigma.csv" : "trajectory.tum"), 0,
                             std::string(state_finite ? "the 1-sigma" : "the state") + " at " +
-                                FormatSeconds(r.state.t_ns) + " s is not finite" + said +
-                                "; nothing was written",
+                                io::FormatNanosecondsAsSeconds(r.state.t_ns) + " s is not finite" +
+                                said + "; nothing was written",
                             "report this with the dataset");
     }
     poses.push_back({r.state.t_ns, r.state.T_T_I()});

@@ -87,14 +87,15 @@ void CheckSmootherInput(const io::AslDataset& dataset, const filter::EkfRunResul
   for (size_t n = 1; n < dataset.imu.size(); ++n) {
     const int64_t gap = dataset.imu[n].t_ns - dataset.imu[n - 1].t_ns;
     if (dataset.imu[n - 1].t_ns >= t_start_ns && gap > max_gap_ns) {  // after the start
-      char text[256];
-      std::snprintf(text, sizeof(text),
-                    "imu0/data.csv: no IMU samples for %.3f s before t = %.9f s (row %zu); the "
-                    "window and batch smoothers bridge at most %.1f s. Split the dataset at the "
-                    "gap, or use --mode ekf",
-                    1e-9 * static_cast<double>(gap),
-                    1e-9 * static_cast<double>(dataset.imu[n].t_ns), n + 2, kMaxBridgedImuGapS);
-      throw filter::EkfInputError(text);
+      // The row's time exactly as in the file (through a double it would be off by up to
+      // ~0.1 us at 1.7e9 s, and could not be found by grepping the CSV).
+      throw filter::EkfInputError(
+          "imu0/data.csv: no IMU samples for " +
+          io::FormatFixed(1e-9 * static_cast<double>(gap), 3) +
+          " s before t = " + io::FormatNanosecondsAsSeconds(dataset.imu[n].t_ns) + " s (row " +
+          std::to_string(n + 2) + "); the window and batch smoothers bridge at most " +
+          io::FormatFixed(kMaxBridgedImuGapS, 1) +
+          " s. Split the dataset at the gap, or use --mode ekf");
     }
   }
 }

@@ -12,10 +12,12 @@
 #include <map>
 #include <random>
 #include <set>
+#include <string>
 #include <vector>
 
 #include "estimation/filter/chi_square.h"
 #include "estimation/filter/ekf_runner.h"
+#include "estimation/io/numbers.h"
 #include "estimation/metrics/trajectory_metrics.h"
 #include "estimation/models/geometry/so3.h"
 #include "filter/ekf_test_util.h"
@@ -331,10 +333,26 @@ TEST(ErrorStateEkfGating, RejectsGrossOutliersAndAcceptsNormalRowsAtTheGateRate)
 TEST(ErrorStateEkfGating, FirstRowAnOutlierIsRecoveredByReinitialisation) {
   SyntheticConfig c;
   c.duration_s = 30.0;
+  c.t0_ns = 1700000000'819'037'718;  // rows at odd nanoseconds, as a real log's are
   io::AslDataset ds = MakeSyntheticData(c).dataset;
   ds.vo[0][0].T_T_C.translation() += Eigen::Vector3d(1.0, -0.5, 0.3);  // the init row
   const EkfRunResult run = RunEkf(ds, EkfRunOptions());
   EXPECT_EQ(run.counts.initialisations, 2);
+  // The warning gives the row's time exactly as in its CSV (seconds.nanoseconds of the int64
+  // ns; through a double, 1.7e9 s would be off by up to ~0.1 us), so it can be grepped for.
+  const auto reinit = std::find_if(run.warnings.begin(), run.warnings.end(), [](const auto& w) {
+    return w.find("re-initialised from vo") != std::string::npos;
+  });
+  ASSERT_NE(reinit, run.warnings.end());
+  const size_t at = reinit->rfind(" at ") + 4;
+  const std::string printed = reinit->substr(at, reinit->rfind(" s") - at);
+  int64_t printed_ns = 0;
+  ASSERT_EQ(io::ParseSecondsToNanoseconds(printed, &printed_ns), io::ParseStatus::kOk) << *reinit;
+  bool is_a_row = false;
+  for (const auto& stream : ds.vo)
+    for (const io::VoMeasurement& row : stream) is_a_row = is_a_row || row.t_ns == printed_ns;
+  EXPECT_TRUE(is_a_row) << *reinit << ": " << printed_ns << " ns is no VO row's time";
+  EXPECT_EQ(printed.size() - printed.find('.'), 10u) << printed;  // 9 decimals
   const metrics::GroundTruthInterpolator gt(*ds.ground_truth);
   const Vector15d e = ErrorOf(run.states.back().state, gt.At(run.states.back().state.t_ns));
   EXPECT_LT(e.segment<3>(kPos).norm(), 0.05);
@@ -469,6 +487,11 @@ TEST(ErrorStateEkfGaps, GapIsBridgedCountedAndCovered) {
   EXPECT_EQ(run.counts.imu_max_gap_ns, gap_end - gap_begin);
   ASSERT_FALSE(run.warnings.empty());
   EXPECT_NE(run.warnings.front().find("gap"), std::string::npos);
+  // Times exactly as in the CSV (1700000020.7 through a double prints ...700000048).
+  ASSERT_EQ(c.t0_ns, 1700000000000000000LL);
+  EXPECT_NE(run.warnings.front().find("IMU gap of 0.500000000 s before 1700000020.700000000 s"),
+            std::string::npos)
+      << run.warnings.front();
   // Sigma jumps across the gap and the error stays within it.
   const metrics::GroundTruthInterpolator gt(*ds.ground_truth);
   const auto after = std::find_if(run.states.begin(), run.states.end(),

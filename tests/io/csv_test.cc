@@ -81,6 +81,8 @@ TEST(Numbers, NanosecondsRoundTripThroughSecondsText) {
   EXPECT_EQ(FormatNanosecondsAsSeconds(0), "0.000000000");
   EXPECT_EQ(FormatNanosecondsAsSeconds(-500000000), "-0.500000000");
   EXPECT_EQ(FormatNanosecondsAsSeconds(-1), "-0.000000001");
+  // A Unix-epoch time: exact where a double (%.9f) gives 1700000026.995000124.
+  EXPECT_EQ(FormatNanosecondsAsSeconds(1700000026995000000LL), "1700000026.995000000");
   std::mt19937_64 rng(7);
   std::vector<int64_t> values = {std::numeric_limits<int64_t>::max(),
                                  std::numeric_limits<int64_t>::min() + 1, 1, 999999999, 1000000000};

@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <string>
 
 #include "estimation/filter/ekf_runner.h"
 #include "estimation/sim/rendezvous_scenarios.h"
@@ -213,11 +214,18 @@ TEST(SmootherGraph, ZeroImuNoiseIsRefusedWithWhatToDo) {
 TEST(SmootherGraph, ImuGapLongerThanItBridgesIsRefused) {
   // The IMU powered down for 2 s mid-run: nothing links the states on its two sides, so the
   // smoothers say where and what to do instead of returning NaN.
+  // The first sample after the gap is at 1700000026.995000000 s, which the message must give
+  // exactly as in the CSV (through a double it printed 1700000026.995000124).
   ScenarioOptions so;
   so.duration_s = 8.0;
+  so.t0_ns = 1700000020'995'000'000;
   SimulatedRendezvous sim = SimulateRendezvous(RendezvousScenario::kNominal, 3, so);
   std::vector<ImuSample>& imu = sim.dataset.imu;
   const int64_t cut_from = imu.front().t_ns + 4'000'000'000, cut_to = cut_from + 2'000'000'000;
+  const size_t after_gap_row =
+      2 + static_cast<size_t>(std::count_if(imu.begin(), imu.end(), [&](const ImuSample& s) {
+        return s.t_ns <= cut_from;
+      }));  // the header is line 1
   imu.erase(
       std::remove_if(imu.begin(), imu.end(),
                      [&](const ImuSample& s) { return s.t_ns > cut_from && s.t_ns < cut_to; }),
@@ -227,7 +235,11 @@ TEST(SmootherGraph, ImuGapLongerThanItBridgesIsRefused) {
     CheckSmootherInput(sim.dataset, ekf);
     ADD_FAILURE() << "a 2 s IMU gap accepted";
   } catch (const filter::EkfInputError& e) {
-    EXPECT_NE(std::string(e.what()).find("no IMU samples for 2.0"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("no IMU samples for 2.000 s before t = "
+                                         "1700000026.995000000 s (row " +
+                                         std::to_string(after_gap_row) + ")"),
+              std::string::npos)
+        << e.what();
     EXPECT_NE(std::string(e.what()).find("Split the dataset"), std::string::npos) << e.what();
   }
 }
