@@ -43,7 +43,11 @@ int Run() {
     }
   }
 
-  const io::AslDataset dataset = io::ReadAslDataset(FLAGS_dataset);  // InputError: exit 2
+  io::AslDataset dataset = io::ReadAslDataset(FLAGS_dataset);  // InputError: exit 2
+  // A wrong update_rate would discretise the IMU noise with the wrong period (docs/formats.md).
+  if (const io::ImuRateCheck rate = io::UseMeasuredImuRate(&dataset); rate.mismatch)
+    std::cerr << "dualspec compare: warning: "
+              << rate.Warning((fs::path(FLAGS_dataset) / "sensors.yaml").string()) << "\n";
   smoother::ComparisonResult result;
   try {
     result = smoother::RunComparison(dataset, filter::EkfRunOptions(), smoother::SmootherOptions());

@@ -143,7 +143,11 @@ int Run() {
   if (const std::string problem = OutFolderProblem(out.string()); !problem.empty())
     return Usage(problem);
 
-  const io::AslDataset dataset = io::ReadAslDataset(FLAGS_dataset);  // InputError: exit 2
+  io::AslDataset dataset = io::ReadAslDataset(FLAGS_dataset);  // InputError: exit 2
+  // A wrong update_rate would discretise the IMU noise with the wrong period (docs/formats.md).
+  if (const io::ImuRateCheck rate = io::UseMeasuredImuRate(&dataset); rate.mismatch)
+    std::cerr << "dualspec estimate: warning: "
+              << rate.Warning((fs::path(FLAGS_dataset) / "sensors.yaml").string()) << "\n";
   filter::EkfRunResult run;
   std::optional<smoother::SmootherResult> smoothed;
   try {

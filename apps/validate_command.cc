@@ -2,6 +2,7 @@
 // holds, or the first problem with file and line.
 #include <gflags/gflags.h>
 
+#include <filesystem>
 #include <iomanip>
 #include <iostream>
 #include <sstream>
@@ -48,6 +49,12 @@ int Run() {
     std::cout << FLAGS_dataset << ": valid ASL dataset\n";
     for (const io::StreamSummary& s : io::SummarizeAslDataset(dataset))
       std::cout << "  " << io::FormatStreamSummary(s) << "\n";
+    if (const io::ImuRateCheck rate = io::CheckImuRate(dataset); rate.mismatch) {
+      std::cout.flush();
+      std::cerr << "dualspec validate: warning: "
+                << rate.Warning((std::filesystem::path(FLAGS_dataset) / "sensors.yaml").string())
+                << "\n";
+    }
     ++checked;
   }
   if (!FLAGS_camchain.empty()) {

@@ -479,6 +479,43 @@ void WriteAslDataset(const std::filesystem::path& dir, const AslDataset& dataset
   for (YamlWriter& writer : yaml) writer.Commit();
 }
 
+ImuRateCheck CheckImuRate(const AslDataset& dataset) {
+  ImuRateCheck check;
+  check.update_rate_hz = dataset.sensors.imu.update_rate_hz;
+  const std::vector<ImuSample>& imu = dataset.imu;
+  if (imu.size() < 2 || !(check.update_rate_hz > 0.0)) return check;
+  // The median, not the mean: dropouts and jitter do not move it.
+  std::vector<int64_t> intervals(imu.size() - 1);
+  for (size_t k = 1; k < imu.size(); ++k) intervals[k - 1] = imu[k].t_ns - imu[k - 1].t_ns;
+  std::nth_element(intervals.begin(), intervals.begin() + intervals.size() / 2, intervals.end());
+  check.median_interval_ns = intervals[intervals.size() / 2];
+  if (check.median_interval_ns <= 0) return check;
+  check.measured_rate_hz = 1e9 / static_cast<double>(check.median_interval_ns);
+  const double nominal_s = 1.0 / check.update_rate_hz;
+  const double measured_s = 1e-9 * static_cast<double>(check.median_interval_ns);
+  check.mismatch = std::abs(measured_s - nominal_s) > kImuRateTolerance * nominal_s;
+  return check;
+}
+
+std::string ImuRateCheck::Warning(const std::string& sensors_yaml) const {
+  if (!mismatch) return "";
+  // Division (correctly rounded) rather than * 1e-6: 3333333 ns prints as 3.333333.
+  const std::string period_ms = FormatDouble(static_cast<double>(median_interval_ns) / 1e6);
+  return sensors_yaml + ": imu0.update_rate is " + FormatDouble(update_rate_hz) + " Hz (a " +
+         FormatDouble(1e3 / update_rate_hz) + " ms period), but the median interval of " +
+         "imu0/data.csv is " + period_ms + " ms (" + FormatFixed(measured_rate_hz, 2) +
+         " Hz). estimate and compare discretise the IMU noise (and judge gaps) with the " +
+         "measured " + period_ms +
+         " ms. Set update_rate: " + FormatDouble(std::round(measured_rate_hz * 100.0) / 100.0) +
+         " in sensors.yaml, or fix the timestamps if they are the wrong ones";
+}
+
+ImuRateCheck UseMeasuredImuRate(AslDataset* dataset) {
+  const ImuRateCheck check = CheckImuRate(*dataset);
+  if (check.mismatch) dataset->sensors.imu.update_rate_hz = check.measured_rate_hz;
+  return check;
+}
+
 std::vector<StreamSummary> SummarizeAslDataset(const AslDataset& dataset) {
   std::vector<StreamSummary> summaries;
   summaries.push_back(Summarize("imu0", Times(dataset.imu)));

@@ -132,6 +132,35 @@ void WriteImageList(const std::filesystem::path& file, const std::vector<ImageEn
 std::filesystem::path ImagePath(const std::filesystem::path& dir, int camera,
                                 const ImageEntry& image);
 
+/// How far imu0's median sample interval may be from 1 / update_rate before update_rate is taken
+/// for wrong: 5% of the rate is 2.5% of the per-sample noise sigma, well inside what noise
+/// figures are known to (they are commonly inflated x2 to x10), and clock or timestamping
+/// differences stay far below it.
+inline constexpr double kImuRateTolerance = 0.05;
+
+/// imu0's sample period from its timestamps against sensors.yaml's update_rate (docs/formats.md,
+/// "IMU rate").
+struct ImuRateCheck {
+  double update_rate_hz = 0.0;     ///< sensors.yaml imu0.update_rate
+  int64_t median_interval_ns = 0;  ///< median interval of imu0; 0 with fewer than 2 samples
+  double measured_rate_hz = 0.0;   ///< 1e9 / median_interval_ns; 0 with fewer than 2 samples
+  /// The median interval differs from 1 / update_rate by more than kImuRateTolerance of it.
+  bool mismatch = false;
+
+  /// For a mismatch: both values, that the estimators use the measured one and what to fix
+  /// ("" otherwise). `sensors_yaml` names the file in the message.
+  std::string Warning(const std::string& sensors_yaml) const;
+};
+
+/// Compares imu0's median interval with sensors.imu.update_rate_hz.
+ImuRateCheck CheckImuRate(const AslDataset& dataset);
+
+/// What estimate and compare do before they run: on a mismatch, sensors.imu.update_rate_hz
+/// becomes the measured rate, so that the noise of a sample is discretised with the interval the
+/// IMU really sampled at (and gaps are judged against it). Within the tolerance the file's value
+/// stays, bit for bit. Returns the check (its Warning() is for the user).
+ImuRateCheck UseMeasuredImuRate(AslDataset* dataset);
+
 /// Per-stream figures for `dualspec validate`.
 struct StreamSummary {
   std::string name;  ///< "imu0", "vo0", "vo1", "state_groundtruth_estimate0", "cam0", "cam1"

@@ -6,6 +6,8 @@
 
 #include <cmath>
 #include <random>
+#include <string>
+#include <vector>
 
 #include "tests/io/io_test_util.h"
 #include "tests/test_support.h"
@@ -501,6 +503,64 @@ TEST(AslDataset, MissingListedImagesAreCountedNotFatal) {
   EXPECT_EQ(summaries.back().missing_files, 2u);
   EXPECT_CONTAINS(FormatStreamSummary(summaries.back()),
                   "; 2 listed files missing (first: 1000.png)");
+}
+
+// A 200 Hz stream of n samples from an epoch-like time.
+AslDataset ImuAt200Hz(size_t n, double update_rate_hz) {
+  AslDataset ds;
+  ds.sensors.imu.update_rate_hz = update_rate_hz;
+  for (size_t k = 0; k < n; ++k) {
+    ImuSample s;
+    s.t_ns = 1700000000000000000LL + static_cast<int64_t>(k) * 5000000;
+    ds.imu.push_back(s);
+  }
+  return ds;
+}
+
+TEST(ImuRate, MedianIntervalAgainstUpdateRate) {
+  // update_rate 1000 Hz on a 200 Hz log: said, with both values and what to fix.
+  const ImuRateCheck wrong = CheckImuRate(ImuAt200Hz(1000, 1000.0));
+  EXPECT_TRUE(wrong.mismatch);
+  EXPECT_EQ(wrong.median_interval_ns, 5000000);
+  EXPECT_EQ(wrong.measured_rate_hz, 200.0);
+  const std::string message = wrong.Warning("DS/sensors.yaml");
+  for (const char* part : {"DS/sensors.yaml: imu0.update_rate is 1000 Hz", "is 5 ms (200.00 Hz)",
+                           "with the measured 5 ms", "Set update_rate: 200 in sensors.yaml"})
+    EXPECT_NE(message.find(part), std::string::npos) << part << " in: " << message;
+  // Within 5% (204 Hz: 2%) the file's rate stands; beyond it (185 Hz: the period 8% off) not.
+  EXPECT_FALSE(CheckImuRate(ImuAt200Hz(1000, 204.0)).mismatch);
+  EXPECT_EQ(CheckImuRate(ImuAt200Hz(1000, 204.0)).Warning("x"), "");
+  EXPECT_TRUE(CheckImuRate(ImuAt200Hz(1000, 185.0)).mismatch);
+  EXPECT_FALSE(CheckImuRate(ImuAt200Hz(1000, 200.0)).mismatch);
+  // The median ignores dropouts (every 10th sample missing) and timestamp jitter.
+  AslDataset gappy = ImuAt200Hz(1000, 200.0);
+  std::mt19937_64 rng(5);
+  std::uniform_int_distribution<int64_t> jitter(-200000, 200000);
+  std::vector<ImuSample> kept;
+  for (size_t k = 0; k < gappy.imu.size(); ++k) {
+    if (k % 10 == 9) continue;
+    ImuSample s = gappy.imu[k];
+    s.t_ns += jitter(rng);
+    kept.push_back(s);
+  }
+  gappy.imu = kept;
+  const ImuRateCheck jittery = CheckImuRate(gappy);
+  EXPECT_FALSE(jittery.mismatch);
+  EXPECT_NEAR(static_cast<double>(jittery.median_interval_ns), 5e6, 1e5);
+  // Too few samples to say anything.
+  EXPECT_FALSE(CheckImuRate(ImuAt200Hz(1, 1000.0)).mismatch);
+  EXPECT_FALSE(CheckImuRate(ImuAt200Hz(0, 1000.0)).mismatch);
+}
+
+TEST(ImuRate, EstimatorsTakeTheMeasuredRateOnlyOnAMismatch) {
+  AslDataset wrong = ImuAt200Hz(100, 1000.0);
+  EXPECT_TRUE(UseMeasuredImuRate(&wrong).mismatch);
+  EXPECT_EQ(wrong.sensors.imu.update_rate_hz, 200.0);  // exactly: 1e9 / 5000000
+  EXPECT_EQ(wrong.sensors.imu.SamplePeriod(), 1.0 / 200.0);
+  // Within the tolerance the file's value stays bit for bit.
+  AslDataset close = ImuAt200Hz(100, 203.0);
+  EXPECT_FALSE(UseMeasuredImuRate(&close).mismatch);
+  EXPECT_EQ(close.sensors.imu.update_rate_hz, 203.0);
 }
 
 }  // namespace
