@@ -217,8 +217,9 @@ DUALSPEC_REGISTER_COMMAND(
     "static IMU log (EuRoC imu0/data.csv; ideally hours long) and fits its white-noise (-1/2) "
     "and random-walk (+1/2) slopes. Writes OUT/imu_noise.yaml (Kalibr's imu.yaml keys plus bias "
     "instability and per-axis figures), OUT/allan.csv and OUT/allan.png (python3 + matplotlib; "
-    "skipped with a note when absent). See docs/imu-noise.md. `dualspec simulate --scenario "
-    "static` makes a synthetic log to try it on.",
+    "skipped with a note when absent). A log recorded while the IMU moved is refused (exit 2; "
+    "its first fitted decade rises where a static IMU's falls). See docs/imu-noise.md. "
+    "`dualspec simulate --scenario static` makes a synthetic log to try it on.",
     {"imu", "out", "plot_script"}, Run);
 
 }  // namespace dualspec::app

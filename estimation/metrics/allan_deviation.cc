@@ -226,10 +226,11 @@ AllanStaticCheck CheckStatic(const AllanCurve& curve, const AllanNoiseFit& fit,
   check.tau_long_s = curve.tau_s[b];
   check.deviation_short = curve.deviation[a];
   check.deviation_long = curve.deviation[b];
-  const double decades = std::log(check.tau_long_s / check.tau_short_s);
-  check.slope = std::log(check.deviation_long / check.deviation_short) / decades;
+  // d log(sigma) = relative change of sigma, so each point's delta is its log's sigma.
+  const double log_tau_ratio = std::log(check.tau_long_s / check.tau_short_s);
+  check.slope = std::log(check.deviation_long / check.deviation_short) / log_tau_ratio;
   check.slope_sigma =
-      std::hypot(curve.relative_uncertainty[a], curve.relative_uncertainty[b]) / decades;
+      std::hypot(curve.relative_uncertainty[a], curve.relative_uncertainty[b]) / log_tau_ratio;
   check.rising = check.slope > kStaticSlopeSigmas * check.slope_sigma;
   return check;
 }
