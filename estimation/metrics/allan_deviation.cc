@@ -313,7 +313,7 @@ ImuAllanAnalysis AnalyzeImuNoise(const std::vector<ImuSample>& imu, int points_p
     out << ", its 1 s averages spanning " << FormatSignificant(c.one_second_mean_span) << unit;
   }
   if (rising.tellp() > 0 || flat.tellp() > 0) {
-    std::string why = "the IMU moved during the log. ";
+    std::string why = "the IMU moved (or vibrated) during the log. ";
     if (rising.tellp() > 0)
       why +=
           "Where a static IMU's Allan deviation falls with slope -1/2 (white noise, the "

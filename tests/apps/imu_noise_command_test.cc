@@ -136,7 +136,8 @@ TEST(ImuNoiseCommandTest, BadInputExitsNonZeroAndWritesNothing) {
     std::string message;
   } cases[] = {
       {"imu-noise --imu='" + short_ds.string() + "' " + out, 2, "at least 60 s"},
-      {"imu-noise --imu='" + flight.string() + "' " + out, 2, "the IMU moved during the log"},
+      {"imu-noise --imu='" + flight.string() + "' " + out, 2,
+       "the IMU moved (or vibrated) during the log"},
       {"imu-noise --imu='" + flight.string() + "' " + out, 2, "record a static log"},
       {"imu-noise --imu='" + (dir / "none.csv").string() + "' " + out, 2, "none.csv"},
       {"imu-noise --imu='" + broken.string() + "' " + out, 2, "broken.csv:3"},
