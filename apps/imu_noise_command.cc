@@ -121,8 +121,16 @@ std::string Arg(double value) { return io::FormatDouble(value); }
 void Plot(const fs::path& csv, const fs::path& png, const ImuAllanAnalysis& a) {
   const fs::path script = FLAGS_plot_script.empty() ? io::FindReportScript("plot_allan.py")
                                                     : fs::path(FLAGS_plot_script);
+  // A skipped plot must not leave an earlier run's allan.png beside these numbers (the command
+  // replaces that file whenever it plots, so it is this command's).
+  const auto skipped = [&png](const std::string& why) {
+    std::error_code ec;
+    const bool removed = fs::remove(png, ec);
+    std::cout << "  plot skipped: " << why << "; the numbers are written"
+              << (removed ? " (an earlier run's allan.png was removed)" : "") << "\n";
+  };
   if (script.empty()) {
-    std::cout << "  plot skipped: plot_allan.py not found (give --plot_script)\n";
+    skipped("plot_allan.py not found (give --plot_script)");
     return;
   }
   const fs::path partial = png.parent_path() / "allan.partial.png";
@@ -152,7 +160,7 @@ void Plot(const fs::path& csv, const fs::path& png, const ImuAllanAnalysis& a) {
     why = script.string() + " failed (exit " + std::to_string(run.exit_code) + "): " + run.output;
   }
   fs::remove(partial, ec);
-  std::cout << "  plot skipped: " << why << "; the numbers are written\n";
+  skipped(why);
 }
 
 int Run() {

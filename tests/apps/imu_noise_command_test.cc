@@ -100,11 +100,15 @@ TEST(ImuNoiseCommandTest, MissingMatplotlibSkipsThePlotOnly) {
   const fs::path script = dir / "fake_plot.py";
   { std::ofstream(script) << "import sys\nsys.exit(3)\n"; }
   const fs::path out = dir / "noise";
+  // An earlier run's plot of another log must not stay beside these numbers.
+  fs::create_directories(out);
+  { std::ofstream(out / "allan.png") << "an earlier run's plot"; }
   const ToolRun run = RunTool("imu-noise --imu='" + ds.string() + "' --plot_script='" +
                                   script.string() + "' --out='" + out.string() + "'",
                               dir / "log");
   EXPECT_EQ(run.exit_code, 0) << run.output;
   EXPECT_TRUE(Contains(run.output, "plot skipped: matplotlib is not installed")) << run.output;
+  EXPECT_TRUE(Contains(run.output, "an earlier run's allan.png was removed")) << run.output;
   EXPECT_TRUE(fs::is_regular_file(out / "imu_noise.yaml"));
   EXPECT_TRUE(fs::is_regular_file(out / "allan.csv"));
   EXPECT_FALSE(fs::exists(out / "allan.png"));
