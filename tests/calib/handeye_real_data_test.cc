@@ -86,6 +86,20 @@ void Report(const char* what, const SE3d& estimate, const SE3d& reference, const
             << r.robot_translation_rms_mm << " mm\n";
 }
 
+/// What `dualspec handeye` does without robot sigma flags: the defaults (0.02 deg / 0.1 mm) as
+/// the start, the robot's sigmas estimated. Reported against `reference`.
+HandEyeResult SolveWithRobotSigmasEstimated(const HandEyeInput& input, const SE3d& reference,
+                                            const char* what) {
+  HandEyeOptions options;
+  options.estimate_robot_noise = true;
+  const HandEyeResult r = SolveHandEye(input, options);
+  Report(what, r.camera0.T, reference, r);
+  std::cout << "  robot sigmas " << r.robot_rotation_sigma_deg << " deg / "
+            << r.robot_translation_sigma_mm << " mm; variance factors "
+            << r.robot_variance_factor[0] << " / " << r.robot_variance_factor[1] << "\n";
+  return r;
+}
+
 HandEyeInput VispEyeInHandInput(const fs::path& data) {
   const fs::path set_dir = testing::ScratchDir("set");
   fs::create_directories(set_dir / "visible");
@@ -146,14 +160,9 @@ TEST(HandEyeRealData, VispFrankaEyeInHandWithTheRobotSigmasEstimated) {
   // 5.6 mm off with a 1-sigma of 0.33 deg / 0.9 mm.
   DUALSPEC_REQUIRE_SHARED_DATA("handeye_visp_franka/data-eye-in-hand");
   const HandEyeInput input = VispEyeInHandInput(shared_data_dir);
-  HandEyeOptions options;
-  options.estimate_robot_noise = true;
-  const HandEyeResult r = SolveHandEye(input, options);
   const SE3d eMc = VispReferenceEMc();
-  Report("ViSP eye-in-hand T_E_C0, robot sigmas estimated", r.camera0.T, eMc, r);
-  std::cout << "  robot sigmas " << r.robot_rotation_sigma_deg << " deg / "
-            << r.robot_translation_sigma_mm << " mm; variance factors "
-            << r.robot_variance_factor[0] << " / " << r.robot_variance_factor[1] << "\n";
+  const HandEyeResult r =
+      SolveWithRobotSigmasEstimated(input, eMc, "ViSP eye-in-hand T_E_C0, robot sigmas estimated");
   EXPECT_TRUE(r.robot_sigmas_estimated);
   const auto [angle, distance] = PoseDistance(r.camera0.T, eMc);
   EXPECT_LT(angle / kDeg, 0.46);
@@ -242,14 +251,9 @@ TEST(HandEyeRealData, VispFrankaEyeToHandWithTheRobotSigmasEstimated) {
   DUALSPEC_REQUIRE_SHARED_DATA("handeye_visp_franka/data-eye-to-hand");
   const HandEyeInput input = VispEyeToHandInput(shared_data_dir);
   ASSERT_EQ(input.views.size(), 8u);
-  HandEyeOptions options;
-  options.estimate_robot_noise = true;
-  const HandEyeResult r = SolveHandEye(input, options);
   const SE3d rMc = VispReferenceRMc();
-  Report("ViSP eye-to-hand T_B_C0, robot sigmas estimated", r.camera0.T, rMc, r);
-  std::cout << "  robot sigmas " << r.robot_rotation_sigma_deg << " deg / "
-            << r.robot_translation_sigma_mm << " mm; variance factors "
-            << r.robot_variance_factor[0] << " / " << r.robot_variance_factor[1] << "\n";
+  const HandEyeResult r =
+      SolveWithRobotSigmasEstimated(input, rMc, "ViSP eye-to-hand T_B_C0, robot sigmas estimated");
   const auto [angle, distance] = PoseDistance(r.camera0.T, rMc);
   EXPECT_LT(angle / kDeg, 0.51);
   EXPECT_LT(distance * 1e3, 2.35);
