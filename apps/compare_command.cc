@@ -18,6 +18,7 @@
 #include "estimation/smoother/compare.h"
 
 DEFINE_bool(compare_report, true, "compare: write report.html (needs python3-matplotlib)");
+DECLARE_string(python);  // defined with calibrate (one definition per binary)
 
 namespace dualspec::app {
 namespace {
@@ -25,6 +26,8 @@ namespace {
 namespace fs = std::filesystem;
 
 int Usage(const std::string& problem) { return UsageError("compare", problem); }
+
+std::string ReportPython() { return FLAGS_python.empty() ? io::DefaultPython() : FLAGS_python; }
 
 int Run() {
   if (FLAGS_dataset.empty()) return Usage("--dataset is required (an ASL dataset folder)");
@@ -36,7 +39,7 @@ int Run() {
   if (FLAGS_compare_report) {
     script = io::FindReportScript("compare_report.py");
     const std::string problem =
-        io::ReportToolsProblem(script, io::DefaultPython(), "run with --compare_report=false");
+        io::ReportToolsProblem(script, ReportPython(), "run with --compare_report=false");
     if (!problem.empty()) {
       std::cerr << "dualspec compare: error: " << problem << ". Nothing was written.\n";
       return kExitFailure;
@@ -63,7 +66,7 @@ int Run() {
   if (FLAGS_compare_report) {
     try {
       report = io::RenderHtmlReport(smoother::ComparisonReportJson(result, dataset), script,
-                                    io::DefaultPython(), "run with --compare_report=false");
+                                    ReportPython(), "run with --compare_report=false");
     } catch (const std::runtime_error& e) {
       std::cerr << "dualspec compare: error: " << e.what() << "\nNothing was written.\n";
       return kExitFailure;
@@ -104,6 +107,6 @@ DUALSPEC_REGISTER_COMMAND(
     "OUT/metrics.md (ATE, RPE over 1 s and 10 s, NEES, runtime; metrics need ground truth) and "
     "OUT/report.html (positions against ground truth with the VO rows marked, errors with 3-sigma "
     "bands; needs python3-matplotlib). See docs/smoother.md.",
-    {"dataset", "out", "compare_report"}, Run);
+    {"dataset", "out", "compare_report", "python"}, Run);
 
 }  // namespace dualspec::app

@@ -85,9 +85,22 @@ void RemoveEmptyCreatedFolders(const InterruptSlot& slot) {
   }
 }
 
-// Claims every live slot and removes its folders. False, with nothing removed, while a
-// Commit() is moving files (a signal may run on another thread than the one committing).
+// Held by the one thread that cleans up (a handler, or DieOfPendingSignal); another signal's
+// handler on another thread waits for it instead of ending the process half-way.
+std::atomic<bool> cleaning{false};
+
+void SleepBriefly() {
+  struct timespec pause {
+    0, 1000000
+  };  // 1 ms; nanosleep is async-signal-safe
+  ::nanosleep(&pause, nullptr);
+}
+
+// Claims every live slot and removes its folders; the caller then ends the process. False, with
+// nothing removed, while a Commit() is moving files (a signal may run on another thread than the
+// one committing).
 bool CleanUpLiveOutputs() {
+  while (cleaning.exchange(true)) SleepBriefly();  // the holder ends the process, or gives up
   bool claimed[kInterruptSlots] = {};
   for (size_t i = 0; i < interrupt_slots.size(); ++i) {
     int expected = kLive;
@@ -95,6 +108,7 @@ bool CleanUpLiveOutputs() {
     if (!claimed[i] && expected == kCommitting) {
       for (size_t j = 0; j < i; ++j)
         if (claimed[j]) interrupt_slots[j].state.store(kLive);
+      cleaning.store(false);
       return false;
     }
   }
@@ -104,11 +118,15 @@ bool CleanUpLiveOutputs() {
       RemoveTreeAt(AT_FDCWD, interrupt_slots[i].staging.data(), 0);
     RemoveEmptyCreatedFolders(interrupt_slots[i]);
   }
-  return true;
+  return true;  // `cleaning` stays held: nothing may run the clean-up again
 }
 
+constexpr int kTerminatingSignals[] = {SIGINT, SIGTERM, SIGHUP};
+
+// Every terminating signal back to its default first: one still pending kills at once instead of
+// running the handler again.
 void DieOf(int signal_number) {
-  ::signal(signal_number, SIG_DFL);
+  for (const int s : kTerminatingSignals) ::signal(s, SIG_DFL);
   ::raise(signal_number);
 }
 
@@ -122,7 +140,7 @@ extern "C" void OnTerminatingSignal(int signal_number) {
 
 void InstallInterruptHandlersOnce() {
   static const bool installed = [] {
-    for (const int signal_number : {SIGINT, SIGTERM, SIGHUP}) {
+    for (const int signal_number : kTerminatingSignals) {
       struct sigaction current {};
       // A signal the caller ignores (nohup, a job control shell) stays ignored.
       if (::sigaction(signal_number, nullptr, &current) != 0 || current.sa_handler != SIG_DFL)
@@ -130,7 +148,7 @@ void InstallInterruptHandlersOnce() {
       struct sigaction action {};
       action.sa_handler = OnTerminatingSignal;
       sigemptyset(&action.sa_mask);
-      for (const int blocked : {SIGINT, SIGTERM, SIGHUP}) sigaddset(&action.sa_mask, blocked);
+      for (const int blocked : kTerminatingSignals) sigaddset(&action.sa_mask, blocked);
       ::sigaction(signal_number, &action, nullptr);
     }
     return true;
@@ -150,9 +168,7 @@ bool CopyPath(const fs::path& path, std::array<char, PATH_MAX>& to) {
 // interrupt finds a folder of this run unregistered; the staging folder is named next.
 int RegisterForInterrupts(const fs::path& out, const fs::path& created_root) {
   InstallInterruptHandlersOnce();
-  std::error_code ec;
-  std::string out_text = fs::absolute(out, ec).lexically_normal().string();
-  if (ec) return -1;
+  std::string out_text = out.string();  // absolute and resolved (OutputSet::resolved_out_)
   while (out_text.size() > 1 && out_text.back() == '/') out_text.pop_back();
   for (size_t index = 0; index < interrupt_slots.size(); ++index) {
     InterruptSlot& slot = interrupt_slots[index];
@@ -183,9 +199,7 @@ void SetStagingFolder(int index, const fs::path& staging) {
   if (index < 0) return;
   InterruptSlot& slot = interrupt_slots[static_cast<size_t>(index)];
   TakeLiveSlot(index, kClaimed);
-  std::error_code ec;
-  if (!CopyPath(fs::absolute(staging, ec).lexically_normal(), slot.staging) || ec)
-    slot.staging[0] = '\0';
+  if (!CopyPath(staging, slot.staging)) slot.staging[0] = '\0';
   slot.state.store(kLive, std::memory_order_release);
 }
 
@@ -196,7 +210,14 @@ void SetSlotState(int index, SlotState state) {
 // After a Commit(): a signal that arrived during it takes effect now.
 void DieOfPendingSignal() {
   const int signal_number = pending_signal.load();
-  if (signal_number != 0 && CleanUpLiveOutputs()) DieOf(signal_number);
+  if (signal_number == 0) return;
+  // Blocked here meanwhile: a handler on this thread would wait for the clean-up it interrupted.
+  sigset_t blocked, previous;
+  sigemptyset(&blocked);
+  for (const int s : kTerminatingSignals) sigaddset(&blocked, s);
+  ::pthread_sigmask(SIG_BLOCK, &blocked, &previous);
+  if (CleanUpLiveOutputs()) DieOf(signal_number);  // pending on this thread until unblocked
+  ::pthread_sigmask(SIG_SETMASK, &previous, nullptr);
 }
 
 }  // namespace
@@ -205,10 +226,14 @@ OutputSet::OutputSet(fs::path out_dir, std::vector<OwnedFiles> owned)
     : out_(std::move(out_dir)), owned_(std::move(owned)) {
   std::error_code ec;
   const bool out_exists = fs::exists(out_, ec);
+  // OUT as the system resolves it (links followed before "..", unlike lexically_normal): the
+  // folders removed on failure or interrupt are the ones this run made, never others.
+  resolved_out_ = fs::weakly_canonical(fs::absolute(out_, ec), ec);
+  if (ec) resolved_out_ = fs::absolute(out_, ec).lexically_normal();
+  if (!resolved_out_.has_filename()) resolved_out_ = resolved_out_.parent_path();
   if (!out_exists) {
     // The topmost missing folder: on failure everything this run created goes again.
-    fs::path root = fs::absolute(out_, ec).lexically_normal();
-    if (!root.has_filename()) root = root.parent_path();
+    fs::path root = resolved_out_;
     while (root.has_parent_path() && root.parent_path() != root &&
            !fs::exists(root.parent_path(), ec))
       root = root.parent_path();
@@ -216,7 +241,7 @@ OutputSet::OutputSet(fs::path out_dir, std::vector<OwnedFiles> owned)
   } else if (!fs::is_directory(out_, ec)) {
     throw OutputError(out_, 0, "exists and is not a folder", "choose another OUT");
   }
-  interrupt_slot_ = RegisterForInterrupts(out_, created_root_);
+  interrupt_slot_ = RegisterForInterrupts(resolved_out_, created_root_);
   struct FreeSlotOnThrow {
     const int& slot;
     const fs::path& staging;
@@ -239,7 +264,7 @@ OutputSet::OutputSet(fs::path out_dir, std::vector<OwnedFiles> owned)
   for (int attempt = 0; attempt < 100 && staging_.empty(); ++attempt) {
     const fs::path candidate =
         out_ / (".dualspec-staging-" + std::to_string(::getpid()) + "-" + std::to_string(random()));
-    SetStagingFolder(interrupt_slot_, candidate);
+    SetStagingFolder(interrupt_slot_, resolved_out_ / candidate.filename());
     if (fs::create_directory(candidate, ec)) staging_ = candidate;
   }
   if (staging_.empty()) {
@@ -252,7 +277,7 @@ OutputSet::~OutputSet() {
   std::error_code ec;
   if (!staging_.empty()) fs::remove_all(staging_, ec);
   if (!committed_) RemoveCreatedFolders();
-  SetSlotState(interrupt_slot_, kFree);
+  TakeLiveSlot(interrupt_slot_, kFree);  // waits while a handler holds it (the process ends)
 }
 
 void OutputSet::RemoveAbandonedStaging() {
@@ -282,7 +307,7 @@ void OutputSet::RemoveCreatedFolders() {
   if (created_root_.empty()) return;
   std::error_code ec;
   // From OUT up to the topmost created folder, each only if empty (nothing else was put there).
-  for (fs::path dir = fs::absolute(out_, ec).lexically_normal(); !ec; dir = dir.parent_path()) {
+  for (fs::path dir = resolved_out_; !ec; dir = dir.parent_path()) {
     if (!fs::is_empty(dir, ec) || ec || !fs::remove(dir, ec)) break;
     if (dir == created_root_ || !dir.has_parent_path() || dir.parent_path() == dir) break;
   }

@@ -54,6 +54,7 @@ class OutputSet {
   std::filesystem::path out_;
   std::filesystem::path staging_;
   std::vector<OwnedFiles> owned_;
+  std::filesystem::path resolved_out_;  ///< OUT absolute, links resolved (weakly_canonical)
   std::filesystem::path created_root_;  ///< the topmost folder this object created, if any
   bool committed_ = false;
   int interrupt_slot_ = -1;  ///< registration for clean-up on SIGINT/SIGTERM/SIGHUP

@@ -1,9 +1,13 @@
 #include "estimation/io/report_script.h"
 
+#include <fcntl.h>
+#include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <random>
 #include <sstream>
@@ -82,11 +86,31 @@ ScriptRun RunPythonScript(const std::string& python, const fs::path& script,
                           const std::vector<std::string>& arguments) {
   const TempDir temp;
   const fs::path log = temp.path() / "script.log";
-  std::string command = ShellQuote(python) + " " + ShellQuote(script.string());
-  for (const std::string& argument : arguments) command += " " + ShellQuote(argument);
-  command += " > " + ShellQuote(log.string()) + " 2>&1";
-  const int status = std::system(command.c_str());
+  // posix_spawn, not std::system: system() ignores SIGINT in the caller while the child runs,
+  // so Ctrl-C (or `timeout -s INT`) during a report would be lost.
+  std::vector<std::string> words = {python, script.string()};
+  words.insert(words.end(), arguments.begin(), arguments.end());
+  std::vector<char*> argv;
+  for (std::string& word : words) argv.push_back(word.data());
+  argv.push_back(nullptr);
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, log.c_str(),
+                                   O_WRONLY | O_CREAT | O_TRUNC, 0600);
+  posix_spawn_file_actions_adddup2(&actions, STDOUT_FILENO, STDERR_FILENO);
+  posix_spawn_file_actions_addopen(&actions, STDIN_FILENO, "/dev/null", O_RDONLY, 0);
   ScriptRun run;
+  pid_t child = -1;
+  const int spawned = posix_spawnp(&child, python.c_str(), &actions, nullptr, argv.data(), environ);
+  posix_spawn_file_actions_destroy(&actions);
+  if (spawned != 0) {
+    run.exit_code = 127;  // as a shell says of a command it cannot run
+    run.output = python + ": " + std::strerror(spawned) + "\n";
+    return run;
+  }
+  int status = 0;
+  while (::waitpid(child, &status, 0) < 0 && errno == EINTR) {
+  }
   run.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   run.output = ReadWholeFile(log);
   return run;
@@ -110,7 +134,8 @@ std::string ReportToolsProblem(const fs::path& script, const std::string& python
   // `python -c "import matplotlib"`: the interpreter and the one module every script needs.
   const ScriptRun run = RunPythonScript(python, "-c", {"import matplotlib"});
   if (run.exit_code == 0) return "";
-  const std::string what = run.exit_code == 127 ? "cannot be run" : "cannot import matplotlib";
+  const std::string what =
+      run.exit_code == 127 || run.exit_code == 126 ? "cannot be run" : "cannot import matplotlib";
   return "the report's Python interpreter " + python + " " + what +
          ": install python3-matplotlib (Debian), or name an interpreter that has it with "
          "--python or DUALSPEC_PYTHON, or " +

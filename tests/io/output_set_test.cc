@@ -170,7 +170,8 @@ TEST(OutputSetDeathTest, AnInterruptedRunRemovesWhatItCreated) {
   ::testing::FLAGS_gtest_death_test_style = "threadsafe";
   const fs::path parent = dualspec::testing::ScratchDir("set") / "missing";
   const fs::path out = parent / "deeper" / "OUT";
-  EXPECT_EXIT(WriteThenDieOf(out, SIGINT), ::testing::KilledBySignal(SIGINT), "");
+  // SIGTERM: SIGINT may be ignored by the test's runner (a background job), and then stays so.
+  EXPECT_EXIT(WriteThenDieOf(out, SIGTERM), ::testing::KilledBySignal(SIGTERM), "");
   EXPECT_FALSE(fs::exists(parent)) << "the run created " << parent;
 }
 
@@ -224,11 +225,13 @@ TEST(OutputSet, AnInterruptDuringTheCommitLandsTheWholeResultOrNone) {
   ASSERT_EQ(StageAndCommitInterrupted(out, kFiles, std::chrono::microseconds(-1)), 0);
   const auto whole_run = std::chrono::duration_cast<std::chrono::microseconds>(
       std::chrono::steady_clock::now() - start);
-  int landed = 0;
-  for (int run = 0; run < kRuns; ++run) {
+  for (int run = 0; run <= kRuns; ++run) {
     write_earlier(out);
-    // From at once to well after the run would have ended (its duration varies).
-    const int status = StageAndCommitInterrupted(out, kFiles, whole_run * (5 * run) / (2 * kRuns));
+    // From at once to about 2.5 runs' time, then (the last) long after the run: the first is
+    // interrupted before its commit, the last after it, whatever the machine's load.
+    const auto delay = run < kRuns ? whole_run * (5 * run) / (2 * kRuns)
+                                   : 20 * whole_run + std::chrono::microseconds(200000);
+    const int status = StageAndCommitInterrupted(out, kFiles, delay);
     EXPECT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGTERM) << "run " << run;
     int fresh = 0, earlier = 0, other = 0;
     for (const auto& entry : fs::directory_iterator(out)) {
@@ -238,11 +241,54 @@ TEST(OutputSet, AnInterruptDuringTheCommitLandsTheWholeResultOrNone) {
     EXPECT_TRUE((fresh == kFiles && earlier == 0) || (fresh == 0 && earlier == kFiles))
         << "run " << run << ": " << fresh << " new, " << earlier << " earlier files";
     EXPECT_EQ(other, 0) << "run " << run << " left a staging folder or a foreign file";
-    landed += fresh == kFiles;
+    if (run == 0) {
+      EXPECT_EQ(earlier, kFiles) << "interrupted at once";
+    }
+    if (run == kRuns) {
+      EXPECT_EQ(fresh, kFiles) << "interrupted long after its commit";
+    }
   }
-  // Both outcomes occur (interrupts during staging and after it), else the timing tested nothing.
-  EXPECT_GT(landed, 0);
-  EXPECT_LT(landed, kRuns);
+}
+
+TEST(OutputSet, ASecondInterruptDuringTheCleanUpDoesNotCutItShort) {
+  // Ctrl-C twice: the second signal may run on another thread while the first one's handler is
+  // removing the staging folder; it must wait for it, not end the process half-way.
+  constexpr int kFiles = 1500;
+  for (int run = 0; run < 4; ++run) {
+    const fs::path parent = dualspec::testing::ScratchDir("twice_" + std::to_string(run));
+    const fs::path out = parent / "new" / "OUT";
+    const pid_t child = ::fork();
+    ASSERT_GE(child, 0);
+    if (child == 0) {
+      OutputSet set(out);
+      for (int i = 0; i < kFiles; ++i) WriteText(set.dir() / ("f" + std::to_string(i)), "new");
+      std::thread second([run] {
+        std::this_thread::sleep_for(std::chrono::microseconds(200 + 300 * run));
+        ::kill(::getpid(), SIGTERM);
+      });
+      ::kill(::getpid(), SIGTERM);
+      second.join();
+      ::_exit(0);
+    }
+    int status = 0;
+    ASSERT_EQ(::waitpid(child, &status, 0), child);
+    EXPECT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGTERM) << "run " << run;
+    EXPECT_FALSE(fs::exists(parent / "new")) << "run " << run << " left what it created";
+  }
+}
+
+TEST(OutputSetDeathTest, AnInterruptRemovesOnlyFoldersTheRunCreatedThroughALink) {
+  // OUT = link/../b with link -> elsewhere/deep: the system puts OUT in elsewhere/b, not in the
+  // b/ beside the link (which existed before and must stay).
+  ::testing::FLAGS_gtest_death_test_style = "threadsafe";
+  const fs::path dir = dualspec::testing::ScratchDir("set");
+  fs::create_directories(dir / "elsewhere" / "deep");
+  fs::create_directories(dir / "b");
+  fs::create_symlink(dir / "elsewhere" / "deep", dir / "link");
+  EXPECT_EXIT(WriteThenDieOf(dir / "link" / ".." / "b", SIGTERM),
+              ::testing::KilledBySignal(SIGTERM), "");
+  EXPECT_TRUE(fs::is_directory(dir / "b")) << "a folder that existed before was removed";
+  EXPECT_FALSE(fs::exists(dir / "elsewhere" / "b")) << "the folder the run created stayed";
 }
 
 TEST(OutputSet, OutThatIsAFileIsRefused) {
