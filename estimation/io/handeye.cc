@@ -87,7 +87,11 @@ HandEyeCalibration ReadHandEye(const std::filesystem::path& file) {
   if (const auto robot = root.Find("robot_sigma")) {
     if (const auto r = robot->Find("rotation_deg")) c.robot_sigma_rotation_deg = r->AsDouble();
     if (const auto p = robot->Find("translation_mm")) c.robot_sigma_translation_mm = p->AsDouble();
-    if (const auto e = robot->Find("estimated")) c.robot_sigma_estimated = e->AsString() == "true";
+    if (const auto e = robot->Find("estimated")) {
+      const std::string text = e->AsString();  // YAML 1.1 booleans, as other tools write them
+      c.robot_sigma_estimated = text == "true" || text == "True" || text == "TRUE" ||
+                                text == "yes" || text == "Yes" || text == "on";
+    }
   }
   return c;
 }
@@ -125,7 +129,7 @@ void WriteHandEye(const std::filesystem::path& file, const HandEyeCalibration& c
   yaml.Key(0, "robot_sigma");
   yaml.Number(1, "rotation_deg", c.robot_sigma_rotation_deg);
   yaml.Number(1, "translation_mm", c.robot_sigma_translation_mm);
-  yaml.String(1, "estimated", c.robot_sigma_estimated ? "true" : "false");
+  yaml.Bool(1, "estimated", c.robot_sigma_estimated);
   yaml.Commit();
 }
 

@@ -312,6 +312,12 @@ YamlWriter& YamlWriter::Integer(int level, std::string_view key, int64_t value) 
   return *this;
 }
 
+YamlWriter& YamlWriter::Bool(int level, std::string_view key, bool value) {
+  BeginKey(level, key);
+  text_ += value ? " true\n" : " false\n";
+  return *this;
+}
+
 YamlWriter& YamlWriter::String(int level, std::string_view key, std::string_view value) {
   BeginKey(level, key);
   text_ += " " + YamlQuoteIfNeeded(value) + "\n";

@@ -87,6 +87,8 @@ class YamlWriter {
   YamlWriter& Number(int level, std::string_view key, double value);
   YamlWriter& Integer(int level, std::string_view key, int64_t value);
   YamlWriter& String(int level, std::string_view key, std::string_view value);
+  /// A plain YAML boolean (`true` / `false`, unquoted).
+  YamlWriter& Bool(int level, std::string_view key, bool value);
   YamlWriter& Numbers(int level, std::string_view key, const std::vector<double>& values);
   YamlWriter& Integers(int level, std::string_view key, const std::vector<int64_t>& values);
   /// "key:" then one "- [a, b, ...]" line per row (Kalibr's T_cn_cnm1 layout).

@@ -44,6 +44,7 @@ TEST(HandEyeYaml, RoundTripBothSetups) {
     c.num_poses = 21;
     c.robot_sigma_rotation_deg = 0.02;
     c.robot_sigma_translation_mm = 0.1;
+    c.robot_sigma_estimated = eye_in_hand;
     if (eye_in_hand) {
       c.sigma_includes = {"cam0 intrinsics", "T_C1_C0"};
       c.T_C1_C0 = Transform(0.01, {0, 0, 1}, {-0.04, 0.0, 0.001}, 0.0004);
@@ -64,6 +65,11 @@ TEST(HandEyeYaml, RoundTripBothSetups) {
     EXPECT_EQ(back.num_poses, 21);
     EXPECT_EQ(back.robot_sigma_rotation_deg, 0.02);
     EXPECT_EQ(back.robot_sigma_translation_mm, 0.1);
+    EXPECT_EQ(back.robot_sigma_estimated, eye_in_hand);
+    // A plain YAML boolean (a quoted "false" is a non-empty string, true in Python).
+    EXPECT_NE(text.find(eye_in_hand ? "estimated: true\n" : "estimated: false\n"),
+              std::string::npos)
+        << text;
     EXPECT_EQ(back.sigma_includes, c.sigma_includes);
     ASSERT_EQ(back.T_C1_C0.has_value(), c.T_C1_C0.has_value());
     if (c.T_C1_C0) ExpectSame(*back.T_C1_C0, *c.T_C1_C0);
