@@ -546,8 +546,8 @@ class HandEyeProblem {
       // Re-weighting cannot bring a misfit by several times the limit back (CheckFit).
       if (round == 0 && options_.max_median_view_rms_px > 0 &&
           MeasureFit().median_view_rms_px > 4 * options_.max_median_view_rms_px)
-        break;
-      if (!options_.estimate_noise) break;
+        return;
+      if (!options_.estimate_noise) return;
       std::array<double, kNumCameras> sum = {0.0, 0.0};
       std::array<int, kNumCameras> count = {0, 0};
       for (const ViewState& view : views_) {
@@ -588,7 +588,13 @@ class HandEyeProblem {
         if (std::abs(factor - 1.0) > 0.02) changed = true;
         noise_scale_[c] *= factor;
       }
-      if (!changed) break;
+      if (!changed) return;
+    }
+    // The rounds ran out with the weights still moving: solve once more with the last ones, so
+    // that the solution, its covariance and the reported sigmas agree, and say so.
+    if (options_.estimate_noise && rounds > 1) {
+      SolveOnce();
+      noise_unsettled_rounds_ = rounds;
     }
   }
 
@@ -964,17 +970,25 @@ class HandEyeProblem {
     result_.robot_translation_sigma_mm = RobotTranslationSigmaMm();
     result_.robot_sigmas_estimated = options_.estimate_noise && options_.estimate_robot_noise;
     result_.robot_variance_factor = EstimateRobotVariance().factor;
+    if (noise_unsettled_rounds_ > 0)
+      result_.warnings.push_back(
+          "the pixel and robot noise estimates had not settled (to 2%) after " +
+          std::to_string(noise_unsettled_rounds_) +
+          " rounds: the sigmas are those of the last round; few poses, or robot sigmas far off, "
+          "can cause it");
     // Held sigmas the robot does not meet: its error goes into the camera chain and the
     // covariance, scaled by the pixels' noise alone, is too small. sqrt(chi2/dof) stays below
     // 2.4 at 99.9% from 3 dof up, so 3 is a misfit, not chance.
     if (!result_.robot_sigmas_estimated) {
       const std::array<double, 2>& f = result_.robot_variance_factor;
+      const auto factor = [](double x) {
+        return std::isfinite(x) ? io::FormatFixed(x, 1) + "x" : std::string("(not computable)");
+      };
       if (f[0] > 3 || f[1] > 3)
         result_.warnings.push_back(
-            "the solution moves the robot's poses by " + io::FormatFixed(f[0], 1) + "x / " +
-            io::FormatFixed(f[1], 1) + "x what --handeye_robot_sigma_deg " +
-            io::FormatFixed(RobotRotationSigmaDeg(), 3) + " / --handeye_robot_sigma_mm " +
-            io::FormatFixed(RobotTranslationSigmaMm(), 2) +
+            "the solution moves the robot's poses by " + factor(f[0]) + " / " + factor(f[1]) +
+            " what --handeye_robot_sigma_deg " + io::FormatFixed(RobotRotationSigmaDeg(), 3) +
+            " / --handeye_robot_sigma_mm " + io::FormatFixed(RobotTranslationSigmaMm(), 2) +
             " allow: the robot is less accurate than that, its error is forced into the "
             "camera chain, and the sigmas of this result are too small. Leave both flags out "
             "to estimate the robot's sigmas from the data, or give larger ones");
@@ -1023,6 +1037,8 @@ class HandEyeProblem {
   std::array<double, kNumCameras> noise_scale_ = {1.0, 1.0};
   /// Scale of the robot sigmas (rotation, translation) from HandEyeOptions::estimate_robot_noise.
   std::array<double, 2> robot_noise_scale_ = {1.0, 1.0};
+  /// The noise weights had not settled (2%) after this many rounds; 0 when they had.
+  int noise_unsettled_rounds_ = 0;
   std::unique_ptr<ceres::Problem> problem_;
   bool thermal_in_problem_ = false;
   int num_residuals_ = 0;
