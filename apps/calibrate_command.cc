@@ -165,6 +165,7 @@ int Run() {
   try {
     result = calib::Calibrate(observations, set.board, options);
   } catch (const calib::CalibrationInputError& e) {
+    for (const std::string& warning : e.warnings) std::cerr << "warning: " << warning << "\n";
     std::cerr << "dualspec calibrate: error: " << e.what() << "\nNothing was written.\n";
     return kExitBadInput;
   }

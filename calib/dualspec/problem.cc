@@ -198,6 +198,8 @@ class DualProblem {
     corners_K_ = board.CornersInBoard();
   }
 
+  const std::vector<std::string>& warnings() const { return result_.warnings; }
+
   CalibrationResult Run() {
     const auto start = std::chrono::steady_clock::now();
     SelectImages();
@@ -1167,7 +1169,13 @@ CalibrationResult Calibrate(const std::vector<BoardObservation>& observations,
     throw CalibrationInputError("the robust loss scale must be positive (px)");
   if (!(options.min_coverage >= 0.0 && options.min_coverage <= 1.0))
     throw CalibrationInputError("min_coverage must be in [0, 1]");
-  return DualProblem(observations, board, options).Run();
+  DualProblem problem(observations, board, options);
+  try {
+    return problem.Run();
+  } catch (CalibrationInputError& e) {
+    e.warnings = problem.warnings();
+    throw;
+  }
 }
 
 }  // namespace dualspec::calib

@@ -23,6 +23,9 @@ namespace dualspec::calib {
 class CalibrationInputError : public std::runtime_error {
  public:
   using std::runtime_error::runtime_error;
+  /// What the calibration had warned of before it failed (e.g. an assumed thermal polarity,
+  /// often the reason): Calibrate() fills it; the command prints it with the error.
+  std::vector<std::string> warnings;
 };
 
 enum class IntrinsicsModel {
