@@ -61,8 +61,15 @@ inline std::string SimulatedSetOutProblem(const std::string& out,
                                           const std::string& truth_folder = "truth") {
   std::error_code ec;
   namespace fs = std::filesystem;
-  if (fs::is_directory(out, ec) && !fs::is_empty(out, ec) &&
-      !fs::is_directory(fs::path(out) / truth_folder, ec))
+  // What an interrupted run of ours leaves (a staging folder, a temporary file) does not count.
+  bool holds_files = false;
+  for (auto it = fs::directory_iterator(out, ec); !ec && it != fs::directory_iterator();
+       it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    if (name.rfind(".dualspec-staging-", 0) != 0 && name.find(".tmp.") == std::string::npos)
+      holds_files = true;
+  }
+  if (holds_files && !fs::is_directory(fs::path(out) / truth_folder, ec))
     return "--out '" + out + "' holds files but no " + truth_folder +
            "/ folder: it is not a set written by a simulator, whose files this run would "
            "replace. Choose a new or empty folder";

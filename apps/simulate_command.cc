@@ -94,6 +94,8 @@ int Run() {
 
   const SimulatedRendezvous sim = SimulateRendezvous(setup, FLAGS_seed);
   try {
+    // sim_truth/ first: a run interrupted while writing leaves a folder a re-run may replace.
+    fs::create_directories(out / "sim_truth");
     io::WriteAslDataset(out, sim.dataset);
     WriteSimulationTruth(out, sim);
   } catch (...) {

@@ -109,6 +109,22 @@ TEST(SimulateCommandTest, AUsersOwnDatasetIsNeverOverwritten) {
       std::distance(fs::recursive_directory_iterator(flight), fs::recursive_directory_iterator()),
       2);
 
+  // What an interrupted simulate leaves (sim_truth/ comes first, a temporary file) is its own.
+  const fs::path interrupted = dir / "interrupted";
+  fs::create_directories(interrupted / "sim_truth");
+  fs::create_directories(interrupted / "imu0");
+  { std::ofstream(interrupted / "imu0" / ".data.csv.tmp.123.0") << "partial"; }
+  const ToolRun rerun =
+      RunTool("simulate --scenario=nominal --duration=5 --out='" + interrupted.string() + "'",
+              dir / "log2");
+  EXPECT_EQ(rerun.exit_code, 0) << rerun.output;
+  // Nor does a staging folder a killed run of another command left.
+  const fs::path staged = dir / "staged";
+  fs::create_directories(staged / ".dualspec-staging-999999999-1");
+  const ToolRun into_staged = RunTool(
+      "simulate --scenario=nominal --duration=5 --out='" + staged.string() + "'", dir / "log3");
+  EXPECT_EQ(into_staged.exit_code, 0) << into_staged.output;
+
   const fs::path simulated = dir / "simulated";
   for (const char* seed : {"1", "2"}) {
     const ToolRun run =
