@@ -391,6 +391,16 @@ void OutputSet::Commit() {
   fs::remove_all(staging_, ec);
 }
 
+RemovedOnInterrupt::RemovedOnInterrupt(const fs::path& folder) {
+  std::error_code ec;
+  const fs::path resolved = fs::weakly_canonical(fs::absolute(folder, ec), ec);
+  if (ec) return;
+  slot_ = RegisterForInterrupts(resolved, fs::path());  // nothing above it was created
+  SetStagingFolder(slot_, resolved);
+}
+
+RemovedOnInterrupt::~RemovedOnInterrupt() { TakeLiveSlot(slot_, kFree); }
+
 std::string WithoutStagingFolders(std::string message) {
   static const std::regex kStaging("/?\\.dualspec-staging-[0-9]+-[0-9]+");
   return std::regex_replace(message, kStaging, "");

@@ -60,6 +60,19 @@ class OutputSet {
   int interrupt_slot_ = -1;  ///< registration for clean-up on SIGINT/SIGTERM/SIGHUP
 };
 
+/// While it lives, `folder` (a temporary folder of this process, made before) is removed with all
+/// it holds if the process gets SIGINT, SIGTERM or SIGHUP, as OutputSet's staging folder is.
+class RemovedOnInterrupt {
+ public:
+  explicit RemovedOnInterrupt(const std::filesystem::path& folder);
+  ~RemovedOnInterrupt();
+  RemovedOnInterrupt(const RemovedOnInterrupt&) = delete;
+  RemovedOnInterrupt& operator=(const RemovedOnInterrupt&) = delete;
+
+ private:
+  int slot_ = -1;
+};
+
 /// `message` with every staging folder taken out of its paths ("OUT/.dualspec-staging-12-34/a.csv"
 /// reads "OUT/a.csv"): an error names the file as the user will find it.
 std::string WithoutStagingFolders(std::string message);

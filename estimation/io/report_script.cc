@@ -9,10 +9,13 @@
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <optional>
 #include <random>
 #include <sstream>
 #include <stdexcept>
 #include <system_error>
+
+#include "estimation/io/output_set.h"
 
 namespace dualspec::io {
 namespace {
@@ -26,7 +29,8 @@ std::string ReadWholeFile(const fs::path& path) {
   return contents.str();
 }
 
-/// A fresh folder under the system's temporary directory, removed with this object.
+/// A fresh folder under the system's temporary directory, removed with this object (and on an
+/// interrupt, when no destructor runs).
 class TempDir {
  public:
   TempDir() {
@@ -35,7 +39,10 @@ class TempDir {
       path_ = fs::temp_directory_path() /
               ("dualspec_report_" + std::to_string(::getpid()) + "_" + std::to_string(device()));
       std::error_code error;
-      if (fs::create_directory(path_, error)) return;
+      if (fs::create_directory(path_, error)) {
+        on_interrupt_.emplace(path_);
+        return;
+      }
     }
     throw std::runtime_error("cannot create a temporary folder for the report");
   }
@@ -49,6 +56,7 @@ class TempDir {
 
  private:
   fs::path path_;
+  std::optional<RemovedOnInterrupt> on_interrupt_;
 };
 
 }  // namespace

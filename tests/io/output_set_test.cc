@@ -291,6 +291,24 @@ TEST(OutputSetDeathTest, AnInterruptRemovesOnlyFoldersTheRunCreatedThroughALink)
   EXPECT_FALSE(fs::exists(dir / "elsewhere" / "b")) << "the folder the run created stayed";
 }
 
+void FillThenDieOf(const fs::path& folder, int signal_number) {
+  fs::create_directories(folder);
+  RemovedOnInterrupt guard(folder);
+  WriteText(folder / "sub" / "report.json", "{}");
+  ::raise(signal_number);
+}
+
+TEST(OutputSetDeathTest, ATemporaryFolderGoesOnAnInterrupt) {
+  // The report scripts' temporary folders: no destructor runs when a signal ends the process.
+  ::testing::FLAGS_gtest_death_test_style = "threadsafe";
+  const fs::path folder = dualspec::testing::ScratchDir("set") / "tmp_report";
+  EXPECT_EXIT(FillThenDieOf(folder, SIGTERM), ::testing::KilledBySignal(SIGTERM), "");
+  EXPECT_FALSE(fs::exists(folder));
+  // Without an interrupt the guard leaves the folder to its owner.
+  { RemovedOnInterrupt guard(folder.parent_path()); }
+  EXPECT_TRUE(fs::exists(folder.parent_path()));
+}
+
 TEST(OutputSet, OutThatIsAFileIsRefused) {
   const fs::path file = dualspec::testing::ScratchDir("set") / "file";
   WriteText(file, "x");
