@@ -274,6 +274,24 @@ TEST_P(AssumedPolarityTest, DecidesTheThermalOrderOnceForAllPairs) {
 
 INSTANTIATE_TEST_SUITE_P(Turned, AssumedPolarityTest, ::testing::Values(0.0, 1.0));
 
+TEST(DualspecCalibrationTest, AFailureCarriesTheWarningsGivenBeforeIt) {
+  // The assumed polarity is often why a calibration then fails: the error carries the warning
+  // so that the command can print it (here the failure is forced by an absurd outlier gate).
+  SyntheticSetSpec spec = Spec(IntrinsicsModel::kRadtan5, 23, 12);
+  spec.thermal_polarity_unknown = true;
+  const SyntheticSet set = SynthesizeObservations(spec);
+  CalibrationOptions options = Options(IntrinsicsModel::kRadtan5);
+  options.outlier_k = 0.05;
+  try {
+    Calibrate(set.observations, spec.board, options);
+    FAIL() << "no error";
+  } catch (const CalibrationInputError& e) {
+    EXPECT_NE(std::string(e.what()).find("after outlier rejection"), std::string::npos) << e.what();
+    ASSERT_EQ(e.warnings.size(), 1u) << e.what();
+    EXPECT_NE(e.warnings[0].find("assumed polarity"), std::string::npos) << e.warnings[0];
+  }
+}
+
 TEST(DualspecCalibrationTest, CalibratesEachCameraAloneFromOneFolder) {
   const SyntheticSetSpec spec = Spec(IntrinsicsModel::kRadtan5, 4, 30);
   const SyntheticSet set = SynthesizeObservations(spec);
