@@ -16,7 +16,6 @@
 #include <regex>
 #include <set>
 #include <system_error>
-#include <thread>
 
 #include "estimation/io/error.h"
 
@@ -191,7 +190,7 @@ void TakeLiveSlot(int index, SlotState to) {
   if (index < 0) return;
   std::atomic<int>& state = interrupt_slots[static_cast<size_t>(index)].state;
   for (int expected = kLive; !state.compare_exchange_strong(expected, to); expected = kLive)
-    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    SleepBriefly();
 }
 
 // Names the staging folder before it is made (an interrupt then finds it, or nothing).
@@ -246,7 +245,7 @@ OutputSet::OutputSet(fs::path out_dir, std::vector<OwnedFiles> owned)
     const int& slot;
     const fs::path& staging;
     ~FreeSlotOnThrow() {
-      if (staging.empty()) SetSlotState(slot, kFree);
+      if (staging.empty()) TakeLiveSlot(slot, kFree);
     }
   } free_slot_on_throw{interrupt_slot_, staging_};
   if (!out_exists) {
