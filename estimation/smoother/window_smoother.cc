@@ -267,7 +267,13 @@ struct WindowSmoother::Impl {
     const filter::NavState s_lin = next.blocks->State(0);
     Vector9d sb_lin;
     for (int k = 0; k < 9; ++k) sb_lin[k] = next.blocks->speed_bias[k];
-    // Drop the oldest node (and every residual on it), then add the prior on the next.
+    // Drop the oldest node and every residual on it, then add the prior on the next. The residuals
+    // go first, in a fixed order: RemoveParameterBlock would remove them in the order of a hash set
+    // of their addresses, and the program's residual order (the sums in JᵀJ) would follow.
+    if (old.prior) problem->RemoveResidualBlock(old.prior);
+    for (ceres::ResidualBlockId vo : old.own_vo) problem->RemoveResidualBlock(vo);
+    problem->RemoveResidualBlock(old.imu_next);
+    problem->RemoveResidualBlock(old.walk_next);
     problem->RemoveParameterBlock(old.blocks->pose.data());
     problem->RemoveParameterBlock(old.blocks->speed_bias.data());
     if (next.prior) problem->RemoveResidualBlock(next.prior);

@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <limits>
 #include <stdexcept>
+#include <vector>
 
 #include "estimation/filter/ekf_runner.h"
 #include "estimation/metrics/trajectory_metrics.h"
@@ -77,6 +78,34 @@ TEST(WindowSmoother, WindowAsLongAsTheRunEqualsTheBatch) {
   const Matrix15d& Pb = batch.node_covariances.back();
   for (int i = 0; i < 15; ++i)
     EXPECT_NEAR(std::sqrt(Pw(i, i)) / std::sqrt(Pb(i, i)), 1.0, 0.1) << "component " << i;
+}
+
+TEST(WindowSmoother, SameInputSameBitsWhateverTheHeapLayout) {
+  // The result must not depend on where the allocator puts the blocks. It did: removing a node's
+  // parameter blocks let Ceres remove their residuals in hash-set (address) order, which reordered
+  // the program, and `dualspec estimate --mode window` changed its last digits with the length of
+  // --out. Run twice with the heap fragmented differently in between and compare bit for bit.
+  ScenarioOptions so;
+  so.duration_s = 30.0;
+  const SimulatedRendezvous sim = SimulateRendezvous(RendezvousScenario::kNominal, 3, so);
+  const filter::EkfRunResult ekf = filter::RunEkf(sim.dataset, filter::EkfRunOptions());
+  const SmootherResult first = RunWindowSmoother(sim.dataset, ekf, SmootherOptions());
+  std::vector<std::vector<char>> holes;
+  for (int i = 0; i < 4000; ++i) holes.emplace_back(8 + (i * 37) % 300);
+  for (size_t i = 0; i < holes.size(); i += 2) holes[i] = std::vector<char>();
+  const SmootherResult second = RunWindowSmoother(sim.dataset, ekf, SmootherOptions());
+  ASSERT_EQ(first.nodes.size(), second.nodes.size());
+  ASSERT_EQ(first.node_covariances.size(), second.node_covariances.size());
+  int differing = 0;
+  for (size_t k = 0; k < first.nodes.size(); ++k) {
+    const filter::NavState& a = first.nodes[k];
+    const filter::NavState& b = second.nodes[k];
+    if (a.R_T_I != b.R_T_I || a.p_T_I != b.p_T_I || a.v_T_I != b.v_T_I ||
+        a.bias.b_g != b.bias.b_g || a.bias.b_a != b.bias.b_a ||
+        first.node_covariances[k] != second.node_covariances[k])
+      ++differing;
+  }
+  EXPECT_EQ(differing, 0) << "of " << first.nodes.size() << " nodes";
 }
 
 TEST(WindowSmoother, NonFiniteStateThrowsInsteadOfAborting) {
