@@ -39,7 +39,9 @@ DEFINE_double(uncertainty_range_m, 2.0,
 DEFINE_bool(report, true, "write report.html (needs python3-matplotlib)");
 DEFINE_string(report_script, "", "calibration_report.py (default: found beside the tool)");
 DEFINE_string(python, "", "Python 3 interpreter for the report (default /usr/bin/python3)");
-DEFINE_int32(threads, 0, "worker threads for detection and the solver; 0 = all cores");
+DEFINE_int32(
+    threads, 0,
+    "worker threads for detection and the solver; 0 = all cores, 1 = the same bits on every run");
 // --board is shared with `dualspec validate`, which defines it (one definition per binary).
 DECLARE_string(board);
 

@@ -182,7 +182,7 @@ DUALSPEC_REGISTER_COMMAND(
     "dualspec handeye --set SET --camchain FILE --out OUT [--setup eye_in_hand|eye_to_hand]\n"
     "    [--handeye_robot_sigma_deg 0.02] [--handeye_robot_sigma_mm 0.1] [--handeye_thermal]\n"
     "    [--handeye_refine_extrinsic] [--handeye_consider_calibration] [--robust_loss huber]\n"
-    "    [--handeye_max_rms_px 5] [--board board.yaml]\n\n"
+    "    [--handeye_max_rms_px 5] [--board board.yaml] [--threads N]\n\n"
     "Detects the board in SET/visible (and SET/thermal), pairs each image with its robot pose\n"
     "(SET/robot_poses.csv: T_B_E per stem), initialises with closed-form AX=XB (Park-Martin)\n"
     "and AX=ZB (Shah), then refines T_E_C0 and T_B_K (eye-to-hand: T_B_C0 and T_E_K) over the\n"
