@@ -160,8 +160,20 @@ bool CsvReader::Next() {
     SplitFields(row_.text_, separator_, &row_.fields_);
     // Extra columns may be added (spec): they are ignored.
     if (row_.fields_.size() < column_names_.size()) {
-      row_.Fail("expected " + std::to_string(column_names_.size()) + " fields, found " +
-                    std::to_string(row_.fields_.size()),
+      // The other separator giving enough fields means the wrong kind of file (a CSV given as a
+      // TUM trajectory, or the reverse): say that rather than count one long field.
+      const CsvSeparator other =
+          separator_ == CsvSeparator::kComma ? CsvSeparator::kWhitespace : CsvSeparator::kComma;
+      std::vector<std::string_view> other_fields;
+      SplitFields(row_.text_, other, &other_fields);
+      std::string found = std::to_string(row_.fields_.size());
+      if (other_fields.size() >= column_names_.size())
+        found += other == CsvSeparator::kComma
+                     ? " (its fields are separated by commas: a CSV file, where a "
+                       "space-separated TUM file is expected)"
+                     : " (its fields are separated by spaces: a TUM-like file, where a "
+                       "comma-separated CSV is expected)";
+      row_.Fail("expected " + std::to_string(column_names_.size()) + " fields, found " + found,
                 "every data row must follow the layout " + layout_ +
                     " (extra columns may follow; header and comment lines start with '#')");
     }

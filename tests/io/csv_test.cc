@@ -209,6 +209,10 @@ TEST(CsvReader, MalformedRowsNameFileLineAndColumn) {
 
   msg = ErrorMessage([&] { ReadAll(file, "t,x,y\n1,2,3\n"); });
   EXPECT_CONTAINS(msg, path + ":1: column 1 (timestamp [ns]): 't' is not an integer");
+
+  // Space-separated rows (a TUM file) where a CSV is expected: the kind of file is named.
+  msg = ErrorMessage([&] { ReadAll(file, "1 2 3\n"); });
+  EXPECT_CONTAINS(msg, path + ":1: expected 3 fields, found 1 (its fields are separated by spaces");
 }
 
 TEST(CsvReader, TimestampsMustStrictlyIncrease) {

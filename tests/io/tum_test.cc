@@ -115,6 +115,8 @@ TEST(Tum, MalformedInputNamesFileAndLine) {
        ":2: column 5 (qx) to column 8 (qw): quaternion norm is 2, not 1"},
       {ok + "2.0 0 0 0 0 0 0 0\n", ":2: column 5 (qx) to column 8 (qw): quaternion norm is 0"},
       {"abc 0 0 0 0 0 0 1\n", ":1: column 1 (timestamp): 'abc' is not a number"},
+      {"1,0,0,0,0,0,0,1\n",
+       ":1: expected 8 fields, found 1 (its fields are separated by commas: a CSV file"},
   };
   for (const auto& [text, expected] : cases) {
     SCOPED_TRACE(text);
