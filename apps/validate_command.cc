@@ -14,7 +14,9 @@
 #include "estimation/io/camchain.h"
 #include "estimation/io/tum.h"
 
-DEFINE_string(camchain, "", "camchain.yaml to check (Kalibr layout)");
+DEFINE_string(camchain, "",
+              "camchain.yaml (Kalibr layout): validate checks it, handeye takes the rig's "
+              "calibration from it");
 DEFINE_string(tum, "", "TUM trajectory file to check");
 
 namespace dualspec::app {
@@ -46,6 +48,7 @@ int Run() {
   int checked = 0;
   if (!FLAGS_dataset.empty()) {
     const io::AslDataset dataset = io::ReadAslDataset(FLAGS_dataset);
+    io::CheckGravityAgainstImu(dataset, std::filesystem::path(FLAGS_dataset) / "sensors.yaml");
     std::cout << FLAGS_dataset << ": valid ASL dataset\n";
     for (const io::StreamSummary& s : io::SummarizeAslDataset(dataset))
       std::cout << "  " << io::FormatStreamSummary(s) << "\n";

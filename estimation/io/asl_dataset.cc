@@ -3,6 +3,7 @@
 #include <glog/logging.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 
@@ -111,8 +112,15 @@ ImuNoiseParams ReadImuNoise(const YamlNode& imu) {
 CameraSensorConfig ReadCameraSensor(const YamlNode& cam) {
   CameraSensorConfig config;
   config.name = cam.Get("name", "add name: visible (cam0) or thermal (cam1)").AsString();
-  config.T_I_C = cam.Get("T_imu_cam", "add T_imu_cam: the 4x4 transform T_I_C as a list of 4 rows")
-                     .AsTransform();
+  const YamlNode T_imu_cam =
+      cam.Get("T_imu_cam", "add T_imu_cam: the 4x4 transform T_I_C as a list of 4 rows");
+  config.T_I_C = T_imu_cam.AsTransform();
+  if (const double distance = config.T_I_C.translation().stableNorm();
+      distance > kMaxImuCameraDistance)
+    T_imu_cam.Fail("the camera is " + FormatFixed(distance, 3) +
+                       " m from the IMU; a rig's is at most " +
+                       FormatDouble(kMaxImuCameraDistance) + " m",
+                   "write the translation in metres (not millimetres)");
   const YamlNode position =
       cam.Get("vo_sigma_position", "add vo_sigma_position: [base, per_metre] in m and m/m");
   const std::vector<double> sigma = position.AsDoubles();
@@ -147,6 +155,9 @@ YamlWriter FormatSensors(const std::filesystem::path& file, const SensorsConfig&
     if (!(base >= 0.0 && per_metre >= 0.0 && base + per_metre > 0.0))
       refuse(CameraKey(c) + ": vo_sigma_position must be >= 0 and not both 0");
     if (!(cam.vo_sigma_rotation > 0.0)) refuse(CameraKey(c) + ": vo_sigma_rotation must be > 0");
+    if (cam.T_I_C.translation().stableNorm() > kMaxImuCameraDistance)
+      refuse(CameraKey(c) + ": T_imu_cam more than " + FormatDouble(kMaxImuCameraDistance) +
+             " m from the IMU");
   }
 
   YamlWriter yaml(file);
@@ -282,6 +293,41 @@ void WriteSensorsConfig(const std::filesystem::path& file, const SensorsConfig& 
   FormatSensors(file, sensors).Commit();
 }
 
+namespace {
+
+// Timestamps in another unit (µs, ms, s) pass every per-row check and make the IMU look like
+// 200 kHz or 0.2 mHz; the median interval tells, before the estimators make nonsense of it.
+void RefuseImplausibleImuInterval(const std::filesystem::path& file,
+                                  const std::vector<ImuSample>& imu) {
+  if (imu.size() < 3) return;
+  std::vector<int64_t> intervals(imu.size() - 1);
+  for (size_t k = 1; k < imu.size(); ++k) intervals[k - 1] = imu[k].t_ns - imu[k - 1].t_ns;
+  std::nth_element(intervals.begin(), intervals.begin() + intervals.size() / 2, intervals.end());
+  const double median_ns = static_cast<double>(intervals[intervals.size() / 2]);
+  const double rate_hz = 1e9 / median_ns;
+  if (rate_hz >= kMinImuRateHz && rate_hz <= kMaxImuRateHz) return;
+  std::string guess;
+  const std::pair<double, const char*> units[] = {
+      {1e3, "microseconds"}, {1e6, "milliseconds"}, {1e9, "seconds"}};
+  for (const auto& [factor, unit] : units) {
+    const double scaled_hz = rate_hz / factor;
+    if (rate_hz > kMaxImuRateHz && scaled_hz >= 10.0 && scaled_hz <= 2000.0) {
+      guess =
+          "; read as " + std::string(unit) + " they would be " + FormatFixed(scaled_hz, 1) + " Hz";
+      break;
+    }
+  }
+  throw InputError(file, 0,
+                   "the median interval between IMU samples is " + FormatDouble(median_ns) +
+                       " ns (" + FormatFixed(rate_hz, rate_hz >= 1.0 ? 0 : 6) +
+                       " Hz, where any IMU has " + FormatDouble(kMinImuRateHz) + " Hz to " +
+                       FormatDouble(kMaxImuRateHz / 1e3) +
+                       " kHz): the timestamps are not in nanoseconds" + guess,
+                   "write the timestamps as int64 nanoseconds (docs/formats.md)");
+}
+
+}  // namespace
+
 std::vector<ImuSample> ReadImuCsv(const std::filesystem::path& file) {
   CsvReader reader = OpenTable(file, kImuHeader);
   std::vector<ImuSample> imu;
@@ -298,6 +344,7 @@ std::vector<ImuSample> ReadImuCsv(const std::filesystem::path& file) {
                  "|a|");
     imu.push_back(sample);
   }
+  RefuseImplausibleImuInterval(file, imu);
   return imu;
 }
 
@@ -510,6 +557,52 @@ std::string ImuRateCheck::Warning(const std::string& sensors_yaml) const {
          " in sensors.yaml, or fix the timestamps if they are the wrong ones";
 }
 
+void CheckGravityAgainstImu(const AslDataset& dataset, const std::filesystem::path& sensors_yaml) {
+  const std::vector<ImuSample>& imu = dataset.imu;
+  if (imu.size() < 2) return;
+  std::array<std::vector<double>, 3> force;
+  int64_t first_ns = 0, last_ns = 0;
+  for (int c = 0; c < kDatasetCameras; ++c) {
+    if (!dataset.sensors.cams[c]) continue;
+    const Eigen::Quaterniond q_C_I = dataset.sensors.cams[c]->T_I_C.rotation().conjugate();
+    for (const VoMeasurement& row : dataset.vo[c]) {
+      const auto after =
+          std::lower_bound(imu.begin(), imu.end(), row.t_ns,
+                           [](const ImuSample& sample, int64_t t) { return sample.t_ns < t; });
+      auto nearest = after;
+      if (after == imu.end() ||
+          (after != imu.begin() && row.t_ns - std::prev(after)->t_ns < after->t_ns - row.t_ns))
+        nearest = std::prev(after);
+      if (std::abs(nearest->t_ns - row.t_ns) > 50'000'000) continue;
+      const Eigen::Vector3d f_T = row.T_T_C.rotation() * (q_C_I * nearest->accel);
+      for (int k = 0; k < 3; ++k) force[k].push_back(f_T[k]);
+      first_ns = force[0].size() == 1 ? row.t_ns : std::min(first_ns, row.t_ns);
+      last_ns = std::max(last_ns, row.t_ns);
+    }
+  }
+  const size_t n = force[0].size();
+  if (n < static_cast<size_t>(kMinGravityCheckRows) || last_ns - first_ns < 10'000'000'000) return;
+  Eigen::Vector3d median;
+  for (int k = 0; k < 3; ++k) {
+    std::nth_element(force[k].begin(), force[k].begin() + n / 2, force[k].end());
+    median[k] = force[k][n / 2];
+  }
+  const Eigen::Vector3d& g = dataset.sensors.gravity_T;
+  if ((median + g).norm() <= kMaxGravityMismatch) return;
+  const auto vec = [](const Eigen::Vector3d& v) {
+    // Rounded first, + 0.0 turning -0 into 0: "-0.00" would read as a sign that matters.
+    const auto cm = [](double x) { return FormatFixed(std::round(x * 100.0) / 100.0 + 0.0, 2); };
+    return "[" + cm(v.x()) + ", " + cm(v.y()) + ", " + cm(v.z()) + "]";
+  };
+  throw InputError(
+      sensors_yaml, 0,
+      "gravity_T is " + vec(g) + " m/s^2, but the accelerometer, rotated into T by the VO " +
+          "attitudes of " + std::to_string(n) + " rows, reads a median specific force of " +
+          vec(median) + " m/s^2: the data's gravity_T is about " + vec(-median),
+      "check the sign of gravity_T (it points down: [0, 0, -9.81] for a z-up target frame; [0, 0, "
+      "0] only in free fall) and the rotation of each camera's T_imu_cam");
+}
+
 ImuRateCheck UseMeasuredImuRate(AslDataset* dataset) {
   const ImuRateCheck check = CheckImuRate(*dataset);
   if (check.mismatch) dataset->sensors.imu.update_rate_hz = check.measured_rate_hz;
@@ -538,8 +631,8 @@ std::string FormatStreamSummary(const StreamSummary& s) {
                 static_cast<double>(s.max_gap_ns) * 1e-9);
   std::string missing;
   if (s.missing_files > 0)
-    missing = "; " + std::to_string(s.missing_files) + " listed files missing (first: " +
-              s.first_missing + ")";
+    missing = "; " + std::to_string(s.missing_files) +
+              " listed files missing (first: " + s.first_missing + ")";
   return s.name + ": " + std::to_string(s.count) + (s.count == 1 ? " row, " : " rows, ") +
          FormatNanosecondsAsSeconds(s.first_ns) + " s to " + FormatNanosecondsAsSeconds(s.last_ns) +
          " s" + figures + missing;

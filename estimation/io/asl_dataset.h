@@ -37,6 +37,8 @@ inline constexpr double kMaxGravity = 100.0;            ///< m/s^2
 /// Positions (VO, ground truth) per axis, m: any relative navigation, with room (1e5 km).
 inline constexpr double kMaxPosition = 1e8;
 inline constexpr double kMaxVelocity = 1e5;  ///< ground-truth velocity per axis, m/s
+/// IMU to camera (T_imu_cam translation), m: a rig on one vehicle; a value in mm is 1000x this.
+inline constexpr double kMaxImuCameraDistance = 10.0;
 
 /// One VO output: the pose of camera C in the target frame, T_T_C, measured at t_ns.
 struct VoMeasurement {
@@ -154,6 +156,17 @@ struct ImuRateCheck {
 
 /// Compares imu0's median interval with sensors.imu.update_rate_hz.
 ImuRateCheck CheckImuRate(const AslDataset& dataset);
+
+/// The accelerometer against sensors.yaml's gravity_T, before estimate, compare or validate
+/// trust either: at every VO row the IMU sample nearest in time (within 50 ms) is rotated into T
+/// by the VO attitude (R_T_C R_I_Cᵀ), and the component-wise median of those specific forces must
+/// be within kMaxGravityMismatch of -gravity_T (a vehicle's acceleration, at the median, is far
+/// smaller; gross VO outliers are outvoted). Throws InputError naming `sensors_yaml` when it is
+/// not (a flipped sign, gravity missing or given in free fall, a wrong T_imu_cam rotation).
+/// Silent with fewer than kMinGravityCheckRows rows or less than 10 s between the first and last.
+inline constexpr double kMaxGravityMismatch = 4.9;  ///< m/s^2: half of g
+inline constexpr int kMinGravityCheckRows = 10;
+void CheckGravityAgainstImu(const AslDataset& dataset, const std::filesystem::path& sensors_yaml);
 
 /// What estimate and compare do before they run: on a mismatch, sensors.imu.update_rate_hz
 /// becomes the measured rate, so that the noise of a sample is discretised with the interval the

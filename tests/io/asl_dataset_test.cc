@@ -339,6 +339,9 @@ TEST(AslDataset, MalformedStreamsNameFileAndLine) {
       {"vo header in x,y,z,w order", "vo0/data.csv",
        "#timestamp [ns],p_x,p_y,p_z,q_x,q_y,q_z,q_w\n1000,0,0,0,0,0,0,1\n",
        ":1: the header names column 5 'q_x' where the layout has 'q_TC_w'"},
+      {"vo header in x,y,z,w order, separated by blanks", "vo0/data.csv",
+       "# timestamp x y z qx qy qz qw\n1000,0,0,0,0,0,0,1\n",
+       ":1: the header names column 5 'qx' where the layout has 'q_TC_w'"},
       {"column inserted before the pose", "vo0/data.csv",
        "#timestamp [ns],frame,p_TC_x,p_TC_y,p_TC_z,q_TC_w,q_TC_x,q_TC_y,q_TC_z\n"
        "1000,7,0,0,0,1,0,0,0\n",
@@ -396,6 +399,10 @@ TEST(AslDataset, MalformedSensorsYamlNamesKeyAndLine) {
        "cam0.T_imu_cam: rotation block is not orthonormal"},
       {"  - [0.0, 0.0, 1.0, 0.0]\n", "  - [0.0, 0.0, 1.0, zero]\n", "zero",
        "cam1.T_imu_cam[2][3]: 'zero' is not a number"},
+      {"[[0, -1, 0, 0.05], [1, 0, 0, 0.01], [0, 0, 1, -0.02]",
+       "[[0, -1, 0, 50], [1, 0, 0, 10], [0, 0, 1, -20]", "T_imu_cam",
+       "cam0.T_imu_cam: the camera is 54.772 m from the IMU; a rig's is at most 10 m \u2014 write "
+       "the translation in metres (not millimetres)"},
   };
   for (const Case& c : cases) {
     SCOPED_TRACE(c.expected);
@@ -550,6 +557,73 @@ TEST(ImuRate, MedianIntervalAgainstUpdateRate) {
   // Too few samples to say anything.
   EXPECT_FALSE(CheckImuRate(ImuAt200Hz(1, 1000.0)).mismatch);
   EXPECT_FALSE(CheckImuRate(ImuAt200Hz(0, 1000.0)).mismatch);
+}
+
+TEST(ImuRate, TimestampsInAnotherUnitAreRefused) {
+  // A 200 Hz log stamped in microseconds passes every row check; its median interval does not.
+  const auto dir = dualspec::testing::ScratchDir("asl");
+  std::string text = std::string(kImuHeader) + "\n";
+  for (int k = 0; k < 20; ++k)
+    text += std::to_string(1700000000000000LL + 5000 * k) + ",0,0,0,0,0,9.8\n";
+  WriteText(dir / "imu0.csv", text);
+  EXPECT_CONTAINS(ErrorMessage([&] { ReadImuCsv(dir / "imu0.csv"); }),
+                  (dir / "imu0.csv").string() +
+                      ": the median interval between IMU samples is 5000 ns (200000 Hz, where any "
+                      "IMU has 1 Hz to 100 kHz): the timestamps are not in nanoseconds; read as "
+                      "microseconds they would be 200.0 Hz");
+}
+
+// A static rig, level (R_T_I = I), z up: the accelerometer reads +g up; VO at 1 Hz for 20 s.
+AslDataset LevelRigAtRest(const Eigen::Vector3d& data_gravity_T) {
+  AslDataset ds;
+  ds.sensors.gravity_T = Eigen::Vector3d(0, 0, -9.81);
+  CameraSensorConfig cam;
+  cam.T_I_C = SE3d(Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitY())),
+                   Eigen::Vector3d(0.05, 0, 0));
+  ds.sensors.cams[0] = cam;
+  const int64_t t0 = 1700000000000000000LL;
+  for (int k = 0; k <= 4000; ++k) {
+    ImuSample s;
+    s.t_ns = t0 + 5000000LL * k;
+    s.accel = -data_gravity_T;
+    ds.imu.push_back(s);
+  }
+  for (int k = 0; k < 20; ++k) {
+    VoMeasurement row;
+    row.t_ns = t0 + 1000000000LL * k + 1234567;
+    row.T_T_C = SE3d(Eigen::Quaterniond::Identity(), Eigen::Vector3d(2, 0, 0)) * cam.T_I_C;
+    // Every fourth row a gross outlier (a 0.4 rad turn): the median outvotes it.
+    if (k % 4 == 0)
+      row.T_T_C = SE3d(Eigen::Quaterniond(Eigen::AngleAxisd(0.4, Eigen::Vector3d::UnitX())),
+                       Eigen::Vector3d::Zero()) *
+                  row.T_T_C;
+    ds.vo[0].push_back(row);
+  }
+  return ds;
+}
+
+TEST(GravityCheck, TheAccelerometerMustAgreeWithGravityT) {
+  const Eigen::Vector3d down(0, 0, -9.81);
+  EXPECT_NO_THROW(CheckGravityAgainstImu(LevelRigAtRest(down), "DS/sensors.yaml"));
+  // gravity_T with the sign flipped, and given as free fall, against data with gravity.
+  AslDataset flipped = LevelRigAtRest(down);
+  flipped.sensors.gravity_T = -down;
+  const std::string msg = ErrorMessage([&] { CheckGravityAgainstImu(flipped, "DS/sensors.yaml"); });
+  EXPECT_CONTAINS(msg,
+                  "DS/sensors.yaml: gravity_T is [0.00, 0.00, 9.81] m/s^2, but the "
+                  "accelerometer, rotated into T by the VO attitudes of 20 rows, reads a "
+                  "median specific force of [0.00, 0.00, 9.81] m/s^2: the data's gravity_T "
+                  "is about [0.00, 0.00, -9.81]");
+  EXPECT_CONTAINS(msg, "check the sign of gravity_T");
+  AslDataset free_fall = LevelRigAtRest(down);
+  free_fall.sensors.gravity_T.setZero();
+  EXPECT_THROW(CheckGravityAgainstImu(free_fall, "x"), InputError);
+  // Free fall that is free fall passes; so does too little VO to judge.
+  AslDataset really_free = LevelRigAtRest(Eigen::Vector3d::Zero());
+  really_free.sensors.gravity_T.setZero();
+  EXPECT_NO_THROW(CheckGravityAgainstImu(really_free, "x"));
+  flipped.vo[0].resize(kMinGravityCheckRows - 1);
+  EXPECT_NO_THROW(CheckGravityAgainstImu(flipped, "x"));
 }
 
 TEST(ImuRate, EstimatorsTakeTheMeasuredRateOnlyOnAMismatch) {
