@@ -16,6 +16,7 @@
 #include "estimation/io/error.h"
 #include "estimation/io/numbers.h"
 #include "estimation/io/tum.h"
+#include "estimation/models/geometry/so3.h"
 
 namespace dualspec::filter {
 namespace {
@@ -253,8 +254,45 @@ void StreamingEkf::ProcessImu(const ImuSample& sample) {
   } else {
     ++counts.imu_before_init;
   }
+  if (have_prev_imu_) {
+    const int64_t dt_ns = sample.t_ns - prev_imu_.t_ns;
+    if (dt_ns > gap_threshold_ns_) {
+      recent_rejections_.clear();  // the gyro did not see the gap
+    } else {
+      R_gyro_ = R_gyro_ * ExpSO3<double>(0.5e-9 * static_cast<double>(dt_ns) *
+                                         (prev_imu_.gyro + sample.gyro));
+      if (++gyro_steps_ % 1000 == 0) R_gyro_ = ProjectToSO3(R_gyro_);
+    }
+  }
   prev_imu_ = sample;
   have_prev_imu_ = true;
+}
+
+bool StreamingEkf::AgreesWithARecentRejection(const io::VoMeasurement& row) const {
+  const VoPoseOfImu pose = ImuPoseFromVo(row, *sensors_.cams[row.camera]);
+  const double variance = pose.covariance.topLeftCorner<3, 3>().trace() / 3.0;
+  // The raw gyro: the filter's bias may be what went wrong; its prior sigma bounds the true one.
+  const double bias_sigma = options_.prior.gyro_bias_sigma;
+  for (const RejectedRow& earlier : recent_rejections_) {
+    const double dt = 1e-9 * static_cast<double>(row.t_ns - earlier.t_ns);
+    const Eigen::Matrix3d predicted = earlier.R_T_I * earlier.R_gyro.transpose() * R_gyro_;
+    const Eigen::Vector3d e = LogSO3<double>(predicted.transpose() * pose.R_T_I);
+    const double total = variance + earlier.rotation_variance + bias_sigma * bias_sigma * dt * dt;
+    if (e.squaredNorm() / total <= confirm_threshold_) return true;
+  }
+  return false;
+}
+
+void StreamingEkf::PruneRejections(int64_t now_ns) {
+  constexpr int64_t kWindowNs = 4'000'000'000;  // the gyro bias prior allows ~0.04 rad in that
+  while (!recent_rejections_.empty() && now_ns - recent_rejections_.front().t_ns > kWindowNs)
+    recent_rejections_.pop_front();
+}
+
+void StreamingEkf::RememberRejection(const io::VoMeasurement& row) {
+  const VoPoseOfImu pose = ImuPoseFromVo(row, *sensors_.cams[row.camera]);
+  recent_rejections_.push_back(
+      {row.t_ns, pose.R_T_I, pose.covariance.topLeftCorner<3, 3>().trace() / 3.0, R_gyro_});
 }
 
 void StreamingEkf::ConfirmStaticStart(const io::VoMeasurement& row) {
@@ -374,6 +412,7 @@ VoStatus StreamingEkf::InitializeFromVo(const io::VoMeasurement& row, const ImuS
   filter_->Propagate(sample_at_t);  // anchors the IMU integration at the row's time
   ++result_.counts.initialisations;
   consecutive_rejections_ = 0;
+  recent_rejections_.clear();
   return VoStatus::kUsedForInit;
 }
 
@@ -441,8 +480,14 @@ void StreamingEkf::HandleGroup(const std::vector<io::VoMeasurement>& rows,
             continue;
           }
         }
+        // A row with no agreeing partner waits for the next; after twice the count of rejections
+        // it is taken all the same (rows too sparse to pair must not stop re-initialisation).
+        PruneRejections(row.t_ns);
+        const bool agrees = AgreesWithARecentRejection(row) ||
+                            consecutive_rejections_ >= 2 * options_.reinit_after_rejections;
+        RememberRejection(row);
         if (options_.reinit_after_rejections > 0 &&
-            consecutive_rejections_ >= options_.reinit_after_rejections &&
+            consecutive_rejections_ >= options_.reinit_after_rejections && agrees &&
             InitializeFromVo(row, sample_at_t, &tilt_nis) == VoStatus::kUsedForInit) {
           Warn(std::to_string(options_.reinit_after_rejections) +
                " consecutive VO rows rejected by the gate: re-initialised from vo" +
@@ -452,6 +497,7 @@ void StreamingEkf::HandleGroup(const std::vector<io::VoMeasurement>& rows,
         }
       } else if (r.status == VoStatus::kAccepted) {
         consecutive_rejections_ = 0;
+        recent_rejections_.clear();
       }
       results.push_back(r);
     }

@@ -213,6 +213,21 @@ class StreamingEkf {
   bool have_cov_record_ = false;
   int64_t last_cov_record_ns_ = 0;
   int consecutive_rejections_ = 0;
+  // A re-initialisation after consecutive rejections takes a row only if its attitude agrees,
+  // through the gyro, with another recently rejected row: a run of rejections can end in a gross
+  // outlier (after an IMU gap, say), and starting from it costs another run of rejections.
+  struct RejectedRow {
+    int64_t t_ns = 0;
+    Eigen::Matrix3d R_T_I;
+    double rotation_variance = 0.0;  // rad^2 per axis
+    Eigen::Matrix3d R_gyro;          // R_gyro_ at the row
+  };
+  bool AgreesWithARecentRejection(const io::VoMeasurement& row) const;
+  void PruneRejections(int64_t now_ns);
+  void RememberRejection(const io::VoMeasurement& row);
+  std::deque<RejectedRow> recent_rejections_;
+  Eigen::Matrix3d R_gyro_ = Eigen::Matrix3d::Identity();  // raw gyro integrated (no bias)
+  int gyro_steps_ = 0;
   double tilt_gate_threshold_ = 0.0;  // chi-square(2) quantile of the gate probability
   // The VO confirmation of the static start: a reference row, then a later one that agrees.
   void ConfirmStaticStart(const io::VoMeasurement& row);

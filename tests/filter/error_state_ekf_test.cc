@@ -358,6 +358,34 @@ TEST(ErrorStateEkfGating, FirstRowAnOutlierIsRecoveredByReinitialisation) {
   EXPECT_LT(e.segment<3>(kPos).norm(), 0.05);
 }
 
+TEST(ErrorStateEkfGating, ReinitialisationSkipsAnOutlierEndingTheRejections) {
+  // The init row is off by a metre, so the good rows after it are rejected; the fifth of them,
+  // where the re-initialisation would come, is a gross outlier (0.3 rad, 0.5 m). Its attitude
+  // does not agree with the rejected row before it through the gyro, so the filter waits one row
+  // and starts from a good one: two initialisations, not three.
+  SyntheticConfig c;
+  c.duration_s = 30.0;
+  io::AslDataset ds = MakeSyntheticData(c).dataset;
+  ds.vo[0][0].T_T_C.translation() += Eigen::Vector3d(1.0, -0.5, 0.3);
+  // Rows in time order after vo0[0] (t = 0): vo1 at 0.5 s (accepted: the filter's position is
+  // still uncertain), then rejected vo0 1 s, vo1 1.5 s, vo0 2 s, vo1 2.5 s and vo0 3 s.
+  io::VoMeasurement& fifth = ds.vo[0][3];
+  fifth.T_T_C =
+      SE3d(Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Eigen::Vector3d(1, 1, 0).normalized())),
+           Eigen::Vector3d(0.5, 0.0, 0.0)) *
+      fifth.T_T_C;
+  const EkfRunResult run = RunEkf(ds, EkfRunOptions());
+  EXPECT_EQ(run.counts.initialisations, 2);
+  for (const VoUpdateResult& u : run.updates) {
+    if (u.t_ns == fifth.t_ns) {
+      EXPECT_NE(u.status, VoStatus::kUsedForInit);
+    }
+  }
+  const metrics::GroundTruthInterpolator gt(*ds.ground_truth);
+  const Vector15d e = ErrorOf(run.states.back().state, gt.At(run.states.back().state.t_ns));
+  EXPECT_LT(e.segment<3>(kPos).norm(), 0.05);
+}
+
 // ----------------------------------------------------------------------------------------------
 // Joseph form
 
