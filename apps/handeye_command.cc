@@ -133,7 +133,11 @@ int Run() {
   try {
     result = calib::SolveHandEye(input, options);
   } catch (const calib::HandEyeInputError& e) {
-    std::cerr << "dualspec handeye: error: " << e.what() << "\nNothing was written.\n";
+    std::cerr << "dualspec handeye: error: " << e.what() << "\n";
+    // Given before the failure and often its cause (the thermal images skipped for their size).
+    for (const std::string& warning : e.warnings)
+      std::cerr << "dualspec handeye: warning (before the error): " << warning << "\n";
+    std::cerr << "Nothing was written.\n";
     return kExitBadInput;
   }
 

@@ -79,7 +79,7 @@ int Run() {
   std::printf(
       "%s: %d poses (%s), robot noise %.3g deg / %.3g mm; run\n"
       "  dualspec handeye --set %s --camchain %s/truth/camchain.yaml --setup %s --out OUT\n"
-      "  truth: %s/truth/{handeye.yaml,robot_poses.csv,camchain.yaml,poses.csv}\n",
+      "  truth: %s/truth/{handeye.yaml,robot_poses.csv,camchain.yaml,poses.csv,corners.csv,views.csv}\n",
       out.string().c_str(), FLAGS_sim_he_poses, calib::ToString(setup).c_str(),
       sim.robot_rotation_sigma_deg, sim.robot_translation_sigma_mm, out.string().c_str(),
       out.string().c_str(), calib::ToString(setup).c_str(), out.string().c_str());
@@ -96,7 +96,8 @@ DUALSPEC_REGISTER_COMMAND(
     "1]\n\n"
     "Renders SET/visible/<stem>.png, SET/thermal/<stem>.png, SET/board.yaml and\n"
     "SET/robot_poses.csv (T_B_E as a noisy robot reports it), the input of `dualspec handeye`,\n"
-    "and the truth in SET/truth/: handeye.yaml, robot_poses.csv, camchain.yaml, poses.csv.",
+    "and the truth in SET/truth/: handeye.yaml, robot_poses.csv, camchain.yaml, poses.csv,\n"
+    "corners.csv, views.csv.",
     {"out", "seed", "setup", "sim_he_poses", "sim_he_thermal", "sim_he_robot_sigma_deg",
      "sim_he_robot_sigma_mm", "sim_visible_noise", "sim_visible_blur", "sim_thermal_noise",
      "sim_board"},

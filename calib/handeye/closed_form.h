@@ -24,6 +24,9 @@ namespace dualspec::calib {
 class HandEyeInputError : public std::runtime_error {
  public:
   using std::runtime_error::runtime_error;
+  /// What SolveHandEye had warned about before it gave up (images skipped for their size, ...):
+  /// often the cause, so the command prints them with the error.
+  std::vector<std::string> warnings;
 };
 
 struct MotionPairOptions {

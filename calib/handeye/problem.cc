@@ -130,12 +130,17 @@ class HandEyeProblem {
 
   HandEyeResult Run() {
     const auto start = std::chrono::steady_clock::now();
-    Prepare();
-    Initialize();
-    SolveWithNoiseEstimation();
-    CheckFit();
-    ComputeCovariance();
-    FillResult();
+    try {
+      Prepare();
+      Initialize();
+      SolveWithNoiseEstimation();
+      CheckFit();
+      ComputeCovariance();
+      FillResult();
+    } catch (HandEyeInputError& e) {
+      e.warnings = result_.warnings;
+      throw;
+    }
     result_.solve_seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     return std::move(result_);
@@ -1021,7 +1026,6 @@ class HandEyeProblem {
             " mm, far beyond its sigmas: check this pose (or raise --handeye_robot_sigma_*)");
       }
     }
-    for (const std::string& w : result_.warnings) LOG(WARNING) << w;
   }
 
   const HandEyeInput& input_;

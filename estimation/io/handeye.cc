@@ -77,8 +77,11 @@ HandEyeCalibration ReadHandEye(const std::filesystem::path& file) {
     }
   }
   if (const auto rms = root.Find("residual_rms_px")) {
-    const std::vector<double> v = rms->AsDoubles(2);
-    c.residual_rms_px = Eigen::Vector2d(v[0], v[1]);
+    const std::vector<double> v = rms->AsDoubles();
+    if (v.size() != 1 && v.size() != 2)
+      rms->Fail("expected 1 or 2 values, found " + std::to_string(v.size()),
+                "write residual_rms_px: [cam0] or [cam0, cam1] (the cameras used)");
+    c.residual_rms_px = Eigen::Vector2d(v[0], v.size() == 2 ? v[1] : 0.0);
   }
   if (const auto n = root.Find("num_poses")) {
     c.num_poses = n->AsInt();
@@ -124,7 +127,11 @@ void WriteHandEye(const std::filesystem::path& file, const HandEyeCalibration& c
   for (const std::string& item : c.sigma_includes)
     includes += (includes.empty() ? "" : ", ") + item;
   yaml.String(0, "sigma_includes", includes.empty() ? "none" : includes);
-  yaml.Numbers(0, "residual_rms_px", {c.residual_rms_px.x(), c.residual_rms_px.y()});
+  // Only the cameras used: a 0 for the thermal camera of a visible-only run read as a perfect fit.
+  if (c.has_camera1)
+    yaml.Numbers(0, "residual_rms_px", {c.residual_rms_px.x(), c.residual_rms_px.y()});
+  else
+    yaml.Numbers(0, "residual_rms_px", {c.residual_rms_px.x()});
   yaml.Integer(0, "num_poses", c.num_poses);
   yaml.Key(0, "robot_sigma");
   yaml.Number(1, "rotation_deg", c.robot_sigma_rotation_deg);

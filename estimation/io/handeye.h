@@ -12,7 +12,7 @@
 //     ...
 //   sigma_includes: cam0 intrinsics, T_C1_C0   # held calibration whose uncertainty the sigmas
 //                                      # include ("none": taken as exact)
-//   residual_rms_px: [cam0, cam1]      # final reprojection RMS per camera (0: not used)
+//   residual_rms_px: [cam0, cam1]      # final reprojection RMS per camera used ([cam0] alone)
 //   num_poses: 20
 #pragma once
 
@@ -42,7 +42,7 @@ struct HandEyeCalibration {
   std::optional<HandEyeTransform> T_C1_C0;
   /// The held calibration whose uncertainty the sigmas include ("cam0 intrinsics", "T_C1_C0").
   std::vector<std::string> sigma_includes;
-  Eigen::Vector2d residual_rms_px = Eigen::Vector2d::Zero();
+  Eigen::Vector2d residual_rms_px = Eigen::Vector2d::Zero();  ///< y: 0 without camera 1
   int num_poses = 0;
   double robot_sigma_rotation_deg = 0.0;  ///< the robot prior used (0: unknown)
   double robot_sigma_translation_mm = 0.0;

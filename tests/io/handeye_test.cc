@@ -62,6 +62,11 @@ TEST(HandEyeYaml, RoundTripBothSetups) {
     EXPECT_EQ(back.has_camera1, c.has_camera1);
     if (c.has_camera1) ExpectSame(back.camera1, c.camera1);
     EXPECT_EQ(back.residual_rms_px, c.residual_rms_px);
+    // Without the thermal camera its RMS is not written (a 0 would read as a perfect fit).
+    EXPECT_NE(
+        text.find(eye_in_hand ? "residual_rms_px: [0.123, 0.2]\n" : "residual_rms_px: [0.123]\n"),
+        std::string::npos)
+        << text;
     EXPECT_EQ(back.num_poses, 21);
     EXPECT_EQ(back.robot_sigma_rotation_deg, 0.02);
     EXPECT_EQ(back.robot_sigma_translation_mm, 0.1);
