@@ -6,6 +6,7 @@
 #include <atomic>
 #include <cctype>
 #include <cmath>
+#include <iomanip>
 #include <map>
 #include <mutex>
 #include <opencv2/imgproc.hpp>
@@ -46,7 +47,39 @@ bool IsImageFile(const std::filesystem::path& file) {
   std::transform(ext.begin(), ext.end(), ext.begin(),
                  [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
   return ext == ".png" || ext == ".tif" || ext == ".tiff" || ext == ".jpg" || ext == ".jpeg" ||
-         ext == ".pgm";
+         ext == ".pgm" || ext == ".bmp";
+}
+
+// What the set folder holds instead, for the messages of an empty set: "Visible/" for
+// visible/, the sub-folders of a camera folder (images must be directly in it).
+std::string WhatIsThereInstead(const std::filesystem::path& set_dir) {
+  std::error_code error;
+  std::string found;
+  for (int camera = 0; camera < 2; ++camera) {
+    const std::string want = CameraFolder(camera);
+    const std::filesystem::path folder = set_dir / want;
+    if (std::filesystem::is_directory(folder, error)) {
+      int subfolders = 0;
+      std::string first;
+      for (const auto& item : std::filesystem::directory_iterator(folder, error)) {
+        if (!item.is_directory(error)) continue;
+        if (subfolders++ == 0) first = item.path().filename().string();
+      }
+      if (subfolders > 0)
+        found += "; " + want + "/ holds " + std::to_string(subfolders) + " folder(s) (e.g. " +
+                 first + "/), but images are read from " + want + "/ itself";
+      continue;
+    }
+    for (const auto& item : std::filesystem::directory_iterator(set_dir, error)) {
+      std::string name = item.path().filename().string();
+      std::string lower = name;
+      std::transform(lower.begin(), lower.end(), lower.begin(),
+                     [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+      if (lower == want && item.is_directory(error))
+        found += "; found " + name + "/: the folder names are lower case (" + want + "/)";
+    }
+  }
+  return found;
 }
 
 }  // namespace
@@ -99,14 +132,20 @@ ImageSet ListImageSet(const std::filesystem::path& set_dir,
     }
   }
   if (!set.has_folder[0] && !set.has_folder[1]) {
-    throw io::InputError(set_dir, 0, "neither visible/ nor thermal/ found",
+    throw io::InputError(set_dir, 0,
+                         "neither visible/ nor thermal/ found" + WhatIsThereInstead(set_dir),
                          "put the images in SET/visible/<stem>.png and SET/thermal/<stem>.png "
                          "(docs/formats.md)");
   }
   for (auto& [stem, entry] : by_stem) set.entries.push_back(std::move(entry));
   if (set.entries.empty()) {
-    throw io::InputError(set_dir, 0, "no images in visible/ or thermal/",
-                         "image files end in .png, .tif, .tiff, .jpg or .pgm");
+    std::string ignored;
+    if (!set.ignored_files.empty())
+      ignored = "; " + std::to_string(set.ignored_files.size()) + " other file(s), e.g. " +
+                set.ignored_files.front().filename().string();
+    throw io::InputError(
+        set_dir, 0, "no images in visible/ or thermal/" + ignored + WhatIsThereInstead(set_dir),
+        "image files end in .png, .tif, .tiff, .jpg, .jpeg, .pgm or .bmp");
   }
   return set;
 }
@@ -212,8 +251,19 @@ std::string CoverageRejection(const BoardObservation& obs, double min_coverage) 
   const double coverage = MeasureCoverage(obs).coverage;
   if (coverage >= min_coverage) return "";
   std::ostringstream why;
-  why << "board covers " << std::lround(100.0 * coverage) << "% of the frame (< "
-      << std::lround(100.0 * min_coverage) << "%)";
+  // Whole percents, unless rounding would print the limit itself ("40% (< 40%)").
+  why << "board covers ";
+  if (std::lround(100.0 * coverage) >= std::lround(100.0 * min_coverage))
+    why << std::fixed << std::setprecision(1) << std::floor(1000.0 * coverage) / 10.0;
+  else
+    why << std::lround(100.0 * coverage);
+  why << "% of the frame (< ";
+  const double min_percent = 100.0 * min_coverage;
+  if (std::abs(min_percent - std::round(min_percent)) < 1e-9)
+    why << std::lround(min_percent);
+  else
+    why << std::fixed << std::setprecision(1) << min_percent;
+  why << "%)";
   return why.str();
 }
 

@@ -72,12 +72,33 @@ TEST(ImageSet, BadSetsThrowInputErrors) {
         << e.what();
   }
   std::filesystem::remove_all(dir / "visible");
-  // Neither folder.
+  // Neither folder; a capitalised one is named.
   EXPECT_THROW(ListImageSet(dir), io::InputError);
-  // Folders without images.
+  Touch(dir / "Visible" / "a.png");
+  const auto message = [&] {
+    try {
+      ListImageSet(dir);
+    } catch (const io::InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(message().find("found Visible/: the folder names are lower case (visible/)"),
+            std::string::npos)
+      << message();
+  std::filesystem::remove_all(dir / "Visible");
+  // Folders without images: what they hold instead is named.
   Touch(dir / "visible" / "readme.txt");
+  Touch(dir / "visible" / "sub" / "a.png");
   std::filesystem::create_directories(dir / "thermal");
-  EXPECT_THROW(ListImageSet(dir), io::InputError);
+  EXPECT_NE(message().find("no images in visible/ or thermal/; 1 other file(s), e.g. readme.txt; "
+                           "visible/ holds 1 folder(s) (e.g. sub/), but images are read from "
+                           "visible/ itself"),
+            std::string::npos)
+      << message();
+  // BMP is an image format too.
+  Touch(dir / "visible" / "b.bmp");
+  EXPECT_EQ(ListImageSet(dir).entries.size(), 1u);
 }
 
 TEST(ImageSet, DetectsEveryImageInParallelWithReasonsAndProgress) {
@@ -157,6 +178,8 @@ TEST(ImageSet, CoverageOfTheFrame) {
   EXPECT_DOUBLE_EQ(coverage.coverage, 0.5);
   EXPECT_EQ(CoverageRejection(obs, 0.4), "");
   EXPECT_EQ(CoverageRejection(obs, 0.6), "board covers 50% of the frame (< 60%)");
+  // Just under the limit: a decimal, not "50% (< 50%)".
+  EXPECT_EQ(CoverageRejection(obs, 0.503), "board covers 50.0% of the frame (< 50.3%)");
   EXPECT_EQ(CoverageRejection(obs, 0.0), "");
   // The larger extent counts: 30% of the width, 60% of the height.
   BoardObservation tall = obs;
