@@ -75,8 +75,24 @@ YamlNode YamlNode::LoadString(const std::string& text, const std::filesystem::pa
   try {
     root = YAML::Load(text);
   } catch (const YAML::Exception& e) {
-    throw InputError(file, e.mark.line >= 0 ? e.mark.line + 1 : 0, "YAML syntax error: " + e.msg,
-                     "fix the YAML syntax (indentation, ': ' after each key, matching brackets)");
+    const int line = e.mark.line >= 0 ? e.mark.line + 1 : 0;
+    // YAML forbids tabs in indentation, and yaml-cpp's message does not say so.
+    std::string tab;
+    if (line > 0) {
+      std::istringstream lines(text);
+      std::string content;
+      for (int k = 0; k < line && std::getline(lines, content); ++k) {
+        const size_t indent_end = content.find_first_not_of(" \t");
+        if (content.substr(0, indent_end).find('\t') != std::string::npos) {
+          tab = " (line " + std::to_string(k + 1) + " is indented with a tab, which YAML forbids)";
+          break;
+        }
+      }
+    }
+    throw InputError(file, line, "YAML syntax error: " + e.msg + tab,
+                     tab.empty() ? "fix the YAML syntax (indentation, ': ' after each key, "
+                                   "matching brackets)"
+                                 : "indent with spaces");
   }
   if (root.IsNull())
     throw InputError(file, 0, "file is empty", "write the keys listed in docs/formats.md");
@@ -126,9 +142,45 @@ std::optional<YamlNode> YamlNode::Find(const std::string& key) const {
   return std::nullopt;
 }
 
+namespace {
+
+// Levenshtein distance, for naming the key a missing one was probably misspelt as.
+size_t EditDistance(const std::string& a, const std::string& b) {
+  std::vector<size_t> row(b.size() + 1);
+  for (size_t j = 0; j <= b.size(); ++j) row[j] = j;
+  for (size_t i = 1; i <= a.size(); ++i) {
+    size_t diagonal = row[0];
+    row[0] = i;
+    for (size_t j = 1; j <= b.size(); ++j) {
+      const size_t up = row[j];
+      row[j] = std::min({row[j] + 1, row[j - 1] + 1, diagonal + (a[i - 1] == b[j - 1] ? 0 : 1)});
+      diagonal = up;
+    }
+  }
+  return row[b.size()];
+}
+
+}  // namespace
+
 YamlNode YamlNode::Get(const std::string& key, const std::string& what_to_do) const {
   std::optional<YamlNode> child = Find(key);
-  if (!child) Fail("missing key '" + key + "'", what_to_do);
+  if (!child) {
+    std::string near;
+    if (node_.IsMap()) {
+      for (auto it = node_.begin(); it != node_.end(); ++it) {
+        if (!it->first.IsScalar()) continue;
+        const std::string& other = it->first.Scalar();
+        // Short keys are too alike to guess from (rows / cols).
+        if (key.size() >= 4 && other != key &&
+            EditDistance(other, key) <= std::max<size_t>(1, key.size() / 6)) {
+          near = " (there is '" + other + "' on line " + std::to_string(LineOf(it->first)) +
+                 ": misspelt?)";
+          break;
+        }
+      }
+    }
+    Fail("missing key '" + key + "'" + near, what_to_do);
+  }
   return *child;
 }
 

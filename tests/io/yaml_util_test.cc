@@ -82,5 +82,21 @@ TEST(YamlUtil, KindMismatchMessages) {
                   "x.yaml:1: missing key 'd' \u2014 add d: 1");
 }
 
+TEST(YamlUtil, MisspeltKeysAndTabsAreNamed) {
+  const YamlNode imu =
+      YamlNode::LoadString("imu0:\n  update_rate: 200\n  accelerometer_noise_densty: 2e-3\n",
+                           "s.yaml")
+          .Get("imu0", "");
+  EXPECT_CONTAINS(ErrorMessage([&] { imu.Get("accelerometer_noise_density", "add it"); }),
+                  "missing key 'accelerometer_noise_density' (there is "
+                  "'accelerometer_noise_densty' on line 3: misspelt?)");
+  // A key far from every other gets no guess.
+  EXPECT_EQ(ErrorMessage([&] { imu.Get("gyroscope_random_walk", ""); }).find("misspelt"),
+            std::string::npos);
+  EXPECT_CONTAINS(
+      ErrorMessage([] { YamlNode::LoadString("imu0:\n\tupdate_rate: 200\n", "t.yaml"); }),
+      "is indented with a tab, which YAML forbids");
+}
+
 }  // namespace
 }  // namespace dualspec::io
