@@ -8,6 +8,7 @@
 #include <exception>
 #include <fstream>
 #include <iostream>
+#include <mutex>
 #include <new>
 #include <sstream>
 #include <string>
@@ -137,6 +138,35 @@ const Command* FindCommand(const std::string& name) {
   return nullptr;
 }
 
+// glog's lines as the tool's own: "dualspec <command>: warning: <text>" for the libraries'
+// warnings and errors, no file:line prefix. Progress (INFO) and Ceres' internal warnings (a step
+// that failed to evaluate and was retried) only with --v=1 or more.
+class CommandLogSink : public google::LogSink {
+ public:
+  explicit CommandLogSink(std::string command) : command_(std::move(command)) {}
+
+  void send(google::LogSeverity severity, const char* full_filename, const char* base_filename,
+            int line, const google::LogMessageTime& time, const char* message,
+            size_t message_len) override {
+    (void)base_filename, (void)line, (void)time;
+    const bool verbose = FLAGS_v > 0;
+    const bool from_ceres = std::strstr(full_filename, "ceres") != nullptr;
+    if (!verbose &&
+        (severity < google::GLOG_WARNING || (severity == google::GLOG_WARNING && from_ceres)))
+      return;
+    const char* label = severity >= google::GLOG_ERROR     ? "error: "
+                        : severity == google::GLOG_WARNING ? "warning: "
+                                                           : "";
+    std::lock_guard<std::mutex> lock(mutex_);
+    std::cerr << "dualspec " << command_ << ": " << label << std::string(message, message_len)
+              << "\n";
+  }
+
+ private:
+  const std::string command_;
+  std::mutex mutex_;
+};
+
 }  // namespace
 
 std::vector<Command>& CommandRegistry() {
@@ -183,7 +213,6 @@ int main(int argc, char** argv) {
   int flag_argc = static_cast<int>(args.size());
   char** flag_argv = args.data();
   gflags::SetUsageMessage(command->usage);
-  FLAGS_logtostderr = true;
   gflags::ParseCommandLineFlags(&flag_argc, &flag_argv, /*remove_flags=*/true);
   if (flag_argc > 1) {
     std::cerr << "dualspec " << command->name << ": unexpected argument '" << flag_argv[1]
@@ -192,6 +221,14 @@ int main(int argc, char** argv) {
     return kExitUsage;
   }
   google::InitGoogleLogging(argv[0]);
+  // Through the sink only: no glog-formatted lines on stderr, no log files.
+  FLAGS_logtostderr = false;
+  FLAGS_stderrthreshold = google::GLOG_FATAL;
+  for (google::LogSeverity severity = google::GLOG_INFO; severity < google::NUM_SEVERITIES;
+       ++severity)
+    google::SetLogDestination(severity, "");
+  static CommandLogSink log_sink(command->name);  // registered until exit
+  google::AddLogSink(&log_sink);
   try {
     return command->run();
   } catch (const dualspec::io::InputError& e) {
