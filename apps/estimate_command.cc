@@ -150,9 +150,11 @@ int Run() {
     std::cerr << "dualspec estimate: warning: "
               << rate.Warning((fs::path(FLAGS_dataset) / "sensors.yaml").string()) << "\n";
   filter::EkfRunResult run;
+  std::string poor_fit;  // of the EKF, which the smoothers start from
   std::optional<smoother::SmootherResult> smoothed;
   try {
     run = filter::RunEkf(dataset, options);
+    poor_fit = filter::PoorFitWarning(run.counts);
     if (smoother_mode) {
       smoother::SmootherModeRun smoother_run =
           smoother::RunSmootherMode(dataset, run, *smoother_mode, smoother_options);
@@ -210,6 +212,8 @@ int Run() {
   if (run.counts.warnings > static_cast<int>(run.warnings.size()))
     std::cerr << "dualspec estimate: " << run.counts.warnings - run.warnings.size()
               << " more warnings\n";
+  // Last, so that it is what a reader sees: the outputs are written, for diagnosis.
+  if (!poor_fit.empty()) std::cerr << "dualspec estimate: warning: " << poor_fit << "\n";
   std::printf("  wrote trajectory.tum%s, updates.csv%s%s\n",
               fs::exists(out / "sigma.csv") ? ", sigma.csv" : "", metrics ? ", metrics.yaml" : "",
               estimates_calibration ? ", calibration.yaml" : "");

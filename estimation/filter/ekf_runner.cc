@@ -559,6 +559,22 @@ void StreamingEkf::Finish() {
   pending_vo_.clear();
 }
 
+std::string PoorFitWarning(const EkfRunCounts& counts) {
+  int rows = 0, rejected = 0;
+  for (const EkfStreamCounts& s : counts.streams) {
+    rows += s.accepted + s.rejected_gate + s.used_for_init;
+    rejected += s.rejected_gate;
+  }
+  const bool many_rejected = rows >= 10 && 2 * rejected > rows;
+  if (!many_rejected && counts.initialisations <= 3) return "";
+  return "the VO does not fit this run (" + std::to_string(rejected) + " of " +
+         std::to_string(rows) + " rows rejected by the gate, " +
+         std::to_string(counts.initialisations) +
+         " initialisations): do not trust it. Check sensors.yaml: T_imu_cam (each camera's pose "
+         "in the IMU frame, metres), the VO sigmas against the VO's real errors, gravity_T, the "
+         "IMU noise figures; and that VO and IMU timestamps share one clock";
+}
+
 EkfRunResult RunEkf(const io::AslDataset& dataset, const EkfRunOptions& options) {
   if (dataset.imu.empty())
     throw EkfInputError(

@@ -358,6 +358,21 @@ TEST(ErrorStateEkfGating, FirstRowAnOutlierIsRecoveredByReinitialisation) {
   EXPECT_LT(e.segment<3>(kPos).norm(), 0.05);
 }
 
+TEST(ErrorStateEkfGating, PoorFitIsSaid) {
+  EkfRunCounts counts;
+  counts.initialisations = 1;
+  counts.streams[0].accepted = 4;
+  counts.streams[0].used_for_init = 1;
+  counts.streams[1].rejected_gate = 5;
+  EXPECT_EQ(PoorFitWarning(counts), "");  // half, not more than half
+  counts.streams[1].rejected_gate = 6;
+  EXPECT_NE(PoorFitWarning(counts).find("6 of 11 rows rejected by the gate, 1 initialisations"),
+            std::string::npos);
+  counts.streams[1].rejected_gate = 0;
+  counts.initialisations = 4;
+  EXPECT_NE(PoorFitWarning(counts), "");
+}
+
 TEST(ErrorStateEkfGating, ReinitialisationSkipsAnOutlierEndingTheRejections) {
   // The init row is off by a metre, so the good rows after it are rejected; the fifth of them,
   // where the re-initialisation would come, is a gross outlier (0.3 rad, 0.5 m). Its attitude

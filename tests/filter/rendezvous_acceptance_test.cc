@@ -40,6 +40,8 @@ VariantRun RunFilter(const SimulatedRendezvous& sim, FilterVariant variant,
   // (docs/ekf.md, "Static start"; the thesis variant ignores it).
   options.static_init.mode = StaticInitMode::kAuto;
   r.run = RunEkf(sim.dataset, options);
+  // No scenario, seed or variant is flagged as a run the VO does not fit.
+  EXPECT_EQ(PoorFitWarning(r.run.counts), "") << "seed " << sim.seed;
   const metrics::GroundTruthInterpolator gt(*sim.dataset.ground_truth);
   r.m = EvaluateRun(r.run, gt);
   return r;
