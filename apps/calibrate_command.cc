@@ -187,6 +187,9 @@ int Run() {
             << (output.opencv ? ", camchain_opencv.yml" : "")
             << (output.report ? ", report.html" : "") << " (" << result.solve_seconds
             << " s solve)\n";
+  if (const std::string warning = calib::CornersVnlWarning(result, output.set_dir);
+      !warning.empty())
+    std::cerr << "dualspec calibrate: warning: " << warning << "\n";
   return kExitOk;
 }
 
@@ -196,8 +199,9 @@ DUALSPEC_REGISTER_COMMAND(
     calibrate, "calibrate", "calibrate a visible + thermal camera pair from checkerboard images",
     "dualspec calibrate --images SET --out OUT [--model radtan5|radtan4|equidistant]\n"
     "    [--thermal_model radtan5|radtan4|equidistant] [--uncertainty_range_m 2] [--threads N]\n"
-    "    [--min_coverage 0.4] [--board FILE] [--format kalibr|opencv] [--robust_loss_px 1]\n"
-    "    [--outlier_k 3] [--thermal_polarity auto|normal|inverted] [--report=false]\n\n"
+    "    [--min_coverage 0.4] [--board FILE] [--format kalibr|opencv]\n"
+    "    [--robust_loss huber|cauchy|none] [--robust_loss_px 1] [--outlier_k 3]\n"
+    "    [--thermal_polarity auto|normal|inverted] [--report=false]\n\n"
     "Detects the board in SET/visible/<stem>.* and SET/thermal/<stem>.* (same stem = same\n"
     "instant), calibrates both cameras' intrinsics and T_C1_C0 in one problem with robust loss\n"
     "and k-sigma outlier rejection, and writes OUT/camchain.yaml (Kalibr layout, sigmas as extra\n"

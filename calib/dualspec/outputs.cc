@@ -229,6 +229,40 @@ std::string OpencvCalibrationYaml(const CalibrationResult& result) {
   return fs.releaseAndGetString();
 }
 
+namespace {
+
+// The image's name as corners.vnl gives it: relative to SET when inside it. Lexically, not
+// std::filesystem::relative, which resolves symbolic links (a set of links to the images would
+// get their targets' paths).
+std::string VnlName(const std::string& image_path, const std::filesystem::path& set_dir) {
+  std::filesystem::path name = image_path;
+  if (!set_dir.empty()) {
+    std::error_code error;
+    const std::filesystem::path file = std::filesystem::absolute(name, error).lexically_normal();
+    const std::filesystem::path dir = std::filesystem::absolute(set_dir, error).lexically_normal();
+    const std::filesystem::path relative = file.lexically_relative(dir);
+    if (!error && !relative.empty() && *relative.begin() != "..") name = relative;
+  }
+  return name.generic_string();
+}
+
+}  // namespace
+
+std::string CornersVnlWarning(const CalibrationResult& result,
+                              const std::filesystem::path& set_dir) {
+  int blank = 0;
+  std::string first;
+  for (const ImageReport& image : result.images) {
+    const std::string name = VnlName(image.image_path, set_dir);
+    if (name.find_first_of(" \t") == std::string::npos) continue;
+    if (blank++ == 0) first = name;
+  }
+  if (blank == 0) return "";
+  return "corners.vnl: " + std::to_string(blank) + " image name(s) contain blanks (first: '" +
+         first + "'), which mrcal's whitespace-separated vnlog cannot hold; rename those images "
+         "to read corners.vnl with mrcal";
+}
+
 std::string CornersVnl(const CalibrationResult& result, const std::filesystem::path& set_dir) {
   std::ostringstream out;
   out << "## dualspec calibrate: board " << result.board.cols << "x" << result.board.rows
@@ -236,13 +270,7 @@ std::string CornersVnl(const CalibrationResult& result, const std::filesystem::p
   out << "# filename x y level\n";
   char line[64];
   for (const ImageReport& image : result.images) {
-    std::filesystem::path name = image.image_path;
-    if (!set_dir.empty()) {
-      std::error_code error;
-      const std::filesystem::path relative = std::filesystem::relative(name, set_dir, error);
-      if (!error && !relative.empty() && *relative.begin() != "..") name = relative;
-    }
-    const std::string file = name.generic_string();
+    const std::string file = VnlName(image.image_path, set_dir);
     if (!image.found || image.corners.empty()) {
       out << file << " - - -\n";
       continue;
@@ -466,6 +494,21 @@ std::string SummarizeCalibration(const CalibrationResult& result) {
         << io::FormatFixed(result.translation_sigma_mm.x(), 2) << ", "
         << io::FormatFixed(result.translation_sigma_mm.y(), 2) << ", "
         << io::FormatFixed(result.translation_sigma_mm.z(), 2) << "]\n";
+  }
+  if (result.sigma_inflation_clusters > 0) {
+    // Shown always: a factor near 1 says the views' errors were independent, as the model takes.
+    const std::array<double, 4>& k = result.sigma_inflation;
+    std::string parts;
+    for (int c = 0; c < 2; ++c)
+      if (result.cameras[c].calibrated)
+        parts += std::string(parts.empty() ? "" : ", ") + "x" + io::FormatFixed(k[c], 2) + " " +
+                 kCameraLabel[c] + " intrinsics";
+    if (result.has_extrinsic)
+      parts += ", x" + io::FormatFixed(k[2], 2) + " / x" + io::FormatFixed(k[3], 2) +
+               " T_C1_C0 rotation / translation";
+    out << "sigmas include the spread over the " << result.sigma_inflation_clusters
+        << " stems (errors shared by a view's corners), up to " << parts
+        << " over the corner-noise model\n";
   }
   for (const std::string& warning : result.warnings) out << "warning: " << warning << "\n";
   return out.str();

@@ -37,6 +37,10 @@ std::string OpencvCalibrationYaml(const CalibrationResult& result);
 /// mrcal's corners format: "# filename x y level", one line per corner in board order (level 0,
 /// "- - -" for a missing corner) and one "filename - - -" line per image without a board.
 std::string CornersVnl(const CalibrationResult& result, const std::filesystem::path& set_dir = {});
+/// A warning when an image name in corners.vnl holds blanks (mrcal's vnlog splits on them), else
+/// "".
+std::string CornersVnlWarning(const CalibrationResult& result,
+                              const std::filesystem::path& set_dir = {});
 
 /// Per image: stem,camera,file,status (used | rejected | not_found),reason,corners,inliers,
 /// coverage,rms_px,flipped_180.

@@ -4,6 +4,7 @@
 #include <ceres/covariance.h>
 #include <glog/logging.h>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <chrono>
@@ -659,6 +660,7 @@ class DualProblem {
     ceres::Problem::Options problem_options;
     problem_ = std::make_unique<ceres::Problem>(problem_options);
     num_residuals_ = 0;
+    stem_residuals_.assign(stems_.size(), {});
     const auto cameras = CurrentCameras();
     for (View& view : views_) {
       if (!view.active) continue;
@@ -674,11 +676,10 @@ class DualProblem {
             NewRobustLoss(options_.robust_loss, options_.robust_loss_px / sigma);
         double* intr = intrinsics_[view.camera].data();
         double* pose = stems_[view.stem].pose.data();
-        if (through_extrinsic) {
-          problem_->AddResidualBlock(cost, loss, intr, pose, extrinsic_.data());
-        } else {
-          problem_->AddResidualBlock(cost, loss, intr, pose);
-        }
+        stem_residuals_[view.stem].push_back(
+            through_extrinsic
+                ? problem_->AddResidualBlock(cost, loss, intr, pose, extrinsic_.data())
+                : problem_->AddResidualBlock(cost, loss, intr, pose));
         num_residuals_ += 2;
       }
     }
@@ -927,6 +928,95 @@ class DualProblem {
                                                   C01.data());
       intrinsics01_covariance_ = s2 * C01;
     }
+    InflateForErrorsSharedByAView(s2);
+  }
+
+  // The covariance above takes every corner's error as independent. The corners of one stem share
+  // errors that do not average out (board flatness and print, the light, the lens model's misfit
+  // where the board lies): on OpenCV's stereo set the spread of the results over the views was
+  // ~2.5x those sigmas (leave-one-out and bootstrap), on rendered sets 1.0x. The sandwich
+  // estimator clustered by stem measures that spread from the data: C_s = G B G, G = H^-1, B =
+  // n/(n-1) sum_s g_s g_s^T with g_s the gradient of stem s's residuals on the shared parameters
+  // (its own pose is at its optimum). Each parameter's sigma is scaled by k_i = sqrt(max(1,
+  // C_s,ii / C_ii)) and the correlations kept (C_s itself has rank <= stems - 1, and is noisy with
+  // few stems); never below the model's.
+  void InflateForErrorsSharedByAView(double s2) {
+    result_.sigma_inflation = {1.0, 1.0, 1.0, 1.0};
+    // The shared parameters in tangent order: the calibrated cameras' intrinsics, T_C1_C0.
+    std::vector<double*> blocks;
+    std::array<int, kNumCameras> offset = {-1, -1};
+    int d = 0;
+    for (int c = 0; c < kNumCameras; ++c) {
+      if (!calibrated_[c] || !problem_->HasParameterBlock(intrinsics_[c].data())) continue;
+      blocks.push_back(intrinsics_[c].data());
+      offset[c] = d;
+      d += NumFreeIntrinsics(options_.models[c]);
+    }
+    const bool extrinsic = both_ && problem_->HasParameterBlock(extrinsic_.data());
+    const int e = d;
+    if (extrinsic) {
+      blocks.push_back(extrinsic_.data());
+      d += 6;
+    }
+    if (blocks.empty()) return;
+    const auto size = [&](int c) { return NumFreeIntrinsics(options_.models[c]); };
+    Eigen::MatrixXd C = Eigen::MatrixXd::Zero(d, d);  // the model's covariance
+    for (int c = 0; c < kNumCameras; ++c)
+      if (offset[c] >= 0)
+        C.block(offset[c], offset[c], size(c), size(c)) = intrinsics_covariance_[c];
+    if (extrinsic) {
+      C.block(offset[0], offset[1], size(0), size(1)) = intrinsics01_covariance_;
+      C.block(offset[0], e, size(0), 6) = intrinsics0_extrinsic_covariance_;
+      C.block(offset[1], e, size(1), 6) = intrinsics1_extrinsic_covariance_;
+      C.block<6, 6>(e, e) = extrinsic_tangent_covariance_;
+      C.triangularView<Eigen::StrictlyLower>() = C.transpose();
+    }
+    const Eigen::MatrixXd G = C / s2;
+
+    ceres::Problem::EvaluateOptions eo;
+    eo.parameter_blocks = blocks;
+    Eigen::MatrixXd B = Eigen::MatrixXd::Zero(d, d);
+    int clusters = 0;
+    std::vector<double> gradient;
+    for (const std::vector<ceres::ResidualBlockId>& ids : stem_residuals_) {
+      if (ids.empty()) continue;
+      eo.residual_blocks = ids;
+      double cost = 0.0;
+      if (!problem_->Evaluate(eo, &cost, nullptr, &gradient, nullptr) ||
+          static_cast<int>(gradient.size()) != d)
+        return;
+      const Eigen::Map<const Eigen::VectorXd> g(gradient.data(), d);
+      B += g * g.transpose();
+      ++clusters;
+    }
+    if (clusters < 3) return;
+    B *= static_cast<double>(clusters) / (clusters - 1);
+    const Eigen::MatrixXd sandwich = G * B * G;
+    // Blocks: cam0 intrinsics, cam1 intrinsics, T_C1_C0 rotation, T_C1_C0 translation.
+    std::array<std::pair<int, int>, 4> ranges = {{{-1, 0}, {-1, 0}, {-1, 0}, {-1, 0}}};
+    for (int c = 0; c < kNumCameras; ++c)
+      if (offset[c] >= 0) ranges[c] = {offset[c], size(c)};
+    if (extrinsic) ranges[2] = {e, 3}, ranges[3] = {e + 3, 3};
+    Eigen::VectorXd scale = Eigen::VectorXd::Ones(d);
+    for (int i = 0; i < d; ++i) {
+      const double ratio = sandwich(i, i) / C(i, i);
+      if (std::isfinite(ratio)) scale[i] = std::sqrt(std::max(1.0, ratio));
+    }
+    for (size_t b = 0; b < ranges.size(); ++b) {
+      const auto [start, n] = ranges[b];
+      if (start >= 0) result_.sigma_inflation[b] = scale.segment(start, n).maxCoeff();
+    }
+    const Eigen::MatrixXd inflated = scale.asDiagonal() * C * scale.asDiagonal();
+    for (int c = 0; c < kNumCameras; ++c)
+      if (offset[c] >= 0)
+        intrinsics_covariance_[c] = inflated.block(offset[c], offset[c], size(c), size(c));
+    if (extrinsic) {
+      intrinsics01_covariance_ = inflated.block(offset[0], offset[1], size(0), size(1));
+      intrinsics0_extrinsic_covariance_ = inflated.block(offset[0], e, size(0), 6);
+      intrinsics1_extrinsic_covariance_ = inflated.block(offset[1], e, size(1), 6);
+      extrinsic_tangent_covariance_ = inflated.block<6, 6>(e, e);
+    }
+    result_.sigma_inflation_clusters = clusters;
   }
 
   /// sigma (px, worst direction) of the projection over a grid, for a point at the chosen range
@@ -1099,6 +1189,7 @@ class DualProblem {
   Eigen::MatrixXd intrinsics1_extrinsic_covariance_;  // tangent of the extrinsic
   Eigen::MatrixXd intrinsics0_extrinsic_covariance_;
   Eigen::MatrixXd intrinsics01_covariance_;
+  std::vector<std::vector<ceres::ResidualBlockId>> stem_residuals_;  // per stem, both cameras
 };
 
 }  // namespace

@@ -163,8 +163,13 @@ struct CalibrationResult {
   /// sigma_hat^2 = 2 cost / (N - p): the residual variance of the whitened residuals, by which the
   /// covariance is scaled (about 1 when the per-camera noise is estimated).
   double residual_variance = 1.0;
-  int num_residuals = 0;   ///< N: scalar residuals (2 per inlier corner)
-  int num_parameters = 0;  ///< p: free parameters (tangent space)
+  /// The largest factor applied to a sigma of cam0's intrinsics, cam1's, T_C1_C0's rotation and
+  /// its translation for errors shared by the corners of a view (>= 1; the sandwich covariance
+  /// clustered by stem, docs/calibration.md); 1 with fewer than 3 stems.
+  std::array<double, 4> sigma_inflation = {1.0, 1.0, 1.0, 1.0};
+  int sigma_inflation_clusters = 0;  ///< stems the factors were estimated from (0: not)
+  int num_residuals = 0;             ///< N: scalar residuals (2 per inlier corner)
+  int num_parameters = 0;            ///< p: free parameters (tangent space)
   double final_cost = 0.0;
   int outlier_rounds = 0;
   std::vector<std::string> warnings;

@@ -121,6 +121,24 @@ TEST_F(OutputsTest, CornersInMrcalLayout) {
   EXPECT_NEAR(x, set_->observations[4].corners[0].x(), 1e-6);
 }
 
+TEST_F(OutputsTest, CornersVnlNamesAreRelativeToTheSetEvenForLinkedImages) {
+  // A set of symbolic links to images elsewhere (the real files outside SET): the names stay
+  // SET-relative, as mrcal's globs expect; a name with a blank gets a warning.
+  const auto dir = dualspec::testing::ScratchDir("vnl");
+  std::filesystem::create_directories(dir / "elsewhere");
+  std::filesystem::create_directories(dir / "set" / "visible");
+  std::ofstream(dir / "elsewhere" / "a.png") << "x";
+  std::filesystem::create_symlink(dir / "elsewhere" / "a.png", dir / "set" / "visible" / "a.png");
+  CalibrationResult result = *result_;
+  result.images.resize(1);
+  result.images[0].image_path = (dir / "set" / "visible" / "a.png").string();
+  result.images[0].found = false;
+  EXPECT_EQ(Lines(CornersVnl(result, dir / "set")).back(), "visible/a.png - - -");
+  EXPECT_EQ(CornersVnlWarning(result, dir / "set"), "");
+  result.images[0].image_path = (dir / "set" / "visible" / "sp ace.png").string();
+  EXPECT_NE(CornersVnlWarning(result, dir / "set").find("'visible/sp ace.png'"), std::string::npos);
+}
+
 TEST_F(OutputsTest, ResidualsCsvHasOneRowPerImage) {
   const std::vector<std::string> lines = Lines(ResidualsCsv(*result_));
   ASSERT_EQ(lines.size(), set_->observations.size() + 1);

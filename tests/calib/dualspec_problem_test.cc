@@ -402,6 +402,7 @@ TEST(DualspecCalibrationTest, ReportedSigmaIsHonest) {
   constexpr int kSeeds = 40;
   std::array<Eigen::VectorXd, 2> sum_squares;
   Eigen::Matrix<double, 6, 1> extrinsic_sum_squares = Eigen::Matrix<double, 6, 1>::Zero();
+  double mean_inflation = 0.0;
   for (int seed = 0; seed < kSeeds; ++seed) {
     const SyntheticSetSpec spec = Spec(IntrinsicsModel::kRadtan5, 1000 + seed, 20);
     const SyntheticSet set = SynthesizeObservations(spec);
@@ -413,7 +414,11 @@ TEST(DualspecCalibrationTest, ReportedSigmaIsHonest) {
       sum_squares[c] += e.intrinsics[c].cwiseAbs2();
     }
     extrinsic_sum_squares += e.extrinsic.cwiseAbs2();
+    for (double k : result.sigma_inflation) mean_inflation += k / (4 * kSeeds);
   }
+  // Independent corner errors: the spread over the stems adds little to the model's sigmas.
+  std::cout << "mean sigma inflation " << mean_inflation << "\n";
+  EXPECT_LT(mean_inflation, 1.25);
   const char* const names[] = {"fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"};
   for (int c = 0; c < 2; ++c) {
     const Eigen::VectorXd rms = (sum_squares[c] / kSeeds).cwiseSqrt();
@@ -431,6 +436,53 @@ TEST(DualspecCalibrationTest, ReportedSigmaIsHonest) {
     std::cout << "T_C1_C0 " << extrinsic_names[i] << ": error/sigma RMS " << rms[i] << "\n";
     EXPECT_GE(rms[i], 0.7) << extrinsic_names[i];
     EXPECT_LE(rms[i], 1.5) << extrinsic_names[i];
+  }
+}
+
+TEST(DualspecCalibrationTest, SigmasIncludeErrorsSharedByAView) {
+  // Each image's corners share an error (a shift of 0.3 px per axis, drawn per image, on top of
+  // the independent 0.1 / 0.05 px): what a bent board or a lens-model misfit does. The
+  // corner-noise model alone is then far too confident (thermal fx: RMS error/sigma 5.2); with the
+  // spread over the stems the RMS is 0.9-1.5 (the cluster estimate is biased low with 20 stems).
+  constexpr int kSeeds = 20;
+  std::array<Eigen::Vector4d, 2> sum_squares = {Eigen::Vector4d::Zero(), Eigen::Vector4d::Zero()};
+  Eigen::Matrix<double, 6, 1> extrinsic_sum_squares = Eigen::Matrix<double, 6, 1>::Zero();
+  double mean_inflation = 0.0;
+  for (int seed = 0; seed < kSeeds; ++seed) {
+    const SyntheticSetSpec spec = Spec(IntrinsicsModel::kRadtan5, 2000 + seed, 20);
+    SyntheticSet set = SynthesizeObservations(spec);
+    std::mt19937_64 rng(77 + seed);
+    std::normal_distribution<double> shift(0.0, 0.3);
+    for (BoardObservation& obs : set.observations) {
+      const Eigen::Vector2d d(shift(rng), shift(rng));
+      for (auto& corner : obs.corners) corner += d;
+    }
+    const CalibrationResult result =
+        Calibrate(set.observations, spec.board, Options(IntrinsicsModel::kRadtan5));
+    ASSERT_EQ(result.sigma_inflation_clusters, 20);
+    const NormalizedErrors e = Compare(result, spec.rig);
+    for (int c = 0; c < 2; ++c) {
+      const Eigen::Vector4d z = e.intrinsics[c].head<4>();
+      sum_squares[c] += z.cwiseAbs2();
+      mean_inflation += result.sigma_inflation[c] / (2 * kSeeds);
+    }
+    extrinsic_sum_squares += e.extrinsic.cwiseAbs2();
+  }
+  std::printf("mean intrinsics inflation %.2f\n", mean_inflation);
+  EXPECT_GT(mean_inflation, 1.5);
+  const char* const names[] = {"fx", "fy", "cx", "cy"};
+  for (int c = 0; c < 2; ++c) {
+    const Eigen::Vector4d rms = (sum_squares[c] / kSeeds).cwiseSqrt();
+    for (int i = 0; i < 4; ++i) {
+      std::printf("camera %d %s: error/sigma RMS %.2f\n", c, names[i], rms[i]);
+      EXPECT_GE(rms[i], 0.5) << "camera " << c << " " << names[i];
+      EXPECT_LE(rms[i], 1.6) << "camera " << c << " " << names[i];
+    }
+  }
+  const Eigen::Matrix<double, 6, 1> rms = (extrinsic_sum_squares / kSeeds).cwiseSqrt();
+  for (int i = 0; i < 6; ++i) {
+    std::printf("T_C1_C0 %d: error/sigma RMS %.2f\n", i, rms[i]);
+    EXPECT_LE(rms[i], 1.6) << i;
   }
 }
 
