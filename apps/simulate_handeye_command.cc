@@ -79,7 +79,8 @@ int Run() {
   std::printf(
       "%s: %d poses (%s), robot noise %.3g deg / %.3g mm; run\n"
       "  dualspec handeye --set %s --camchain %s/truth/camchain.yaml --setup %s --out OUT\n"
-      "  truth: %s/truth/{handeye.yaml,robot_poses.csv,camchain.yaml,poses.csv,corners.csv,views.csv}\n",
+      "  truth: "
+      "%s/truth/{handeye.yaml,robot_poses.csv,camchain.yaml,poses.csv,corners.csv,views.csv}\n",
       out.string().c_str(), FLAGS_sim_he_poses, calib::ToString(setup).c_str(),
       sim.robot_rotation_sigma_deg, sim.robot_translation_sigma_mm, out.string().c_str(),
       out.string().c_str(), calib::ToString(setup).c_str(), out.string().c_str());

@@ -259,7 +259,8 @@ std::string CornersVnlWarning(const CalibrationResult& result,
   }
   if (blank == 0) return "";
   return "corners.vnl: " + std::to_string(blank) + " image name(s) contain blanks (first: '" +
-         first + "'), which mrcal's whitespace-separated vnlog cannot hold; rename those images "
+         first +
+         "'), which mrcal's whitespace-separated vnlog cannot hold; rename those images "
          "to read corners.vnl with mrcal";
 }
 
