@@ -486,10 +486,11 @@ void StreamingEkf::HandleGroup(const std::vector<io::VoMeasurement>& rows,
         const bool agrees = AgreesWithARecentRejection(row) ||
                             consecutive_rejections_ >= 2 * options_.reinit_after_rejections;
         RememberRejection(row);
+        const int rejected = consecutive_rejections_;  // InitializeFromVo resets it
         if (options_.reinit_after_rejections > 0 &&
             consecutive_rejections_ >= options_.reinit_after_rejections && agrees &&
             InitializeFromVo(row, sample_at_t, &tilt_nis) == VoStatus::kUsedForInit) {
-          Warn(std::to_string(options_.reinit_after_rejections) +
+          Warn(std::to_string(rejected) +
                " consecutive VO rows rejected by the gate: re-initialised from vo" +
                std::to_string(row.camera) + " at " + io::FormatNanosecondsAsSeconds(row.t_ns) +
                " s");
