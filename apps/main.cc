@@ -150,7 +150,8 @@ class CommandLogSink : public google::LogSink {
             size_t message_len) override {
     (void)base_filename, (void)line, (void)time;
     const bool verbose = FLAGS_v > 0;
-    const bool from_ceres = std::strstr(full_filename, "ceres") != nullptr;
+    // Ceres' own sources (internal/ceres/...), not a checkout that happens to be named so.
+    const bool from_ceres = std::strstr(full_filename, "internal/ceres/") != nullptr;
     if (!verbose &&
         (severity < google::GLOG_WARNING || (severity == google::GLOG_WARNING && from_ceres)))
       return;

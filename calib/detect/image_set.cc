@@ -52,7 +52,7 @@ bool IsImageFile(const std::filesystem::path& file) {
 
 // What the set folder holds instead, for the messages of an empty set: "Visible/" for
 // visible/, the sub-folders of a camera folder (images must be directly in it).
-std::string WhatIsThereInstead(const std::filesystem::path& set_dir) {
+std::string WhatIsThereInstead(const std::filesystem::path& set_dir) try {
   std::error_code error;
   std::string found;
   for (int camera = 0; camera < 2; ++camera) {
@@ -80,6 +80,8 @@ std::string WhatIsThereInstead(const std::filesystem::path& set_dir) {
     }
   }
   return found;
+} catch (const std::filesystem::filesystem_error&) {
+  return "";  // only a message's detail: the error it belongs to stands
 }
 
 }  // namespace

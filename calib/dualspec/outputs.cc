@@ -237,11 +237,14 @@ namespace {
 std::string VnlName(const std::string& image_path, const std::filesystem::path& set_dir) {
   std::filesystem::path name = image_path;
   if (!set_dir.empty()) {
-    std::error_code error;
-    const std::filesystem::path file = std::filesystem::absolute(name, error).lexically_normal();
-    const std::filesystem::path dir = std::filesystem::absolute(set_dir, error).lexically_normal();
+    std::error_code file_error, dir_error;
+    const std::filesystem::path file =
+        std::filesystem::absolute(name, file_error).lexically_normal();
+    const std::filesystem::path dir =
+        std::filesystem::absolute(set_dir, dir_error).lexically_normal();
     const std::filesystem::path relative = file.lexically_relative(dir);
-    if (!error && !relative.empty() && *relative.begin() != "..") name = relative;
+    if (!file_error && !dir_error && !relative.empty() && *relative.begin() != "..")
+      name = relative;
   }
   return name.generic_string();
 }

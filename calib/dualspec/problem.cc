@@ -938,8 +938,8 @@ class DualProblem {
   // estimator clustered by stem measures that spread from the data: C_s = G B G, G = H^-1, B =
   // n/(n-1) sum_s g_s g_s^T with g_s the gradient of stem s's residuals on the shared parameters
   // (its own pose is at its optimum). Each parameter's sigma is scaled by k_i = sqrt(max(1,
-  // C_s,ii / C_ii)) and the correlations kept (C_s itself has rank <= stems - 1, and is noisy with
-  // few stems); never below the model's.
+  // C_s,ii / C_ii)) with the correlations kept (C_s itself has rank <= stems - 1, and is noisy
+  // with few stems), then raised to C wherever that fell below it.
   void InflateForErrorsSharedByAView(double s2) {
     result_.sigma_inflation = {1.0, 1.0, 1.0, 1.0};
     // The shared parameters in tangent order: the calibrated cameras' intrinsics, T_C1_C0.
@@ -1002,11 +1002,32 @@ class DualProblem {
       const double ratio = sandwich(i, i) / C(i, i);
       if (std::isfinite(ratio)) scale[i] = std::sqrt(std::max(1.0, ratio));
     }
+    // S C S alone can fall below C along combinations of correlated parameters with different
+    // factors; the larger of the two in every direction (C^1/2 U max(Λ, 1) Uᵀ C^1/2ᵀ, Λ the
+    // eigenvalues of S C S relative to C) cannot. Not max(C, C_s) itself: with n stems and d
+    // parameters its largest relative eigenvalues are ~(1 + sqrt(d/n))² on independent noise.
+    const Eigen::MatrixXd scaled = scale.asDiagonal() * C * scale.asDiagonal();
+    const Eigen::LLT<Eigen::MatrixXd> llt(C);
+    Eigen::MatrixXd inflated = scaled;
+    if (llt.info() == Eigen::Success) {
+      const Eigen::MatrixXd L = llt.matrixL();
+      const Eigen::MatrixXd relative = L.triangularView<Eigen::Lower>().solve(
+          L.triangularView<Eigen::Lower>().solve(scaled).transpose());
+      const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(0.5 *
+                                                               (relative + relative.transpose()));
+      if (eig.info() == Eigen::Success) {
+        const Eigen::MatrixXd LU = L * eig.eigenvectors();
+        inflated = LU * eig.eigenvalues().cwiseMax(1.0).asDiagonal() * LU.transpose();
+      }
+    }
     for (size_t b = 0; b < ranges.size(); ++b) {
       const auto [start, n] = ranges[b];
-      if (start >= 0) result_.sigma_inflation[b] = scale.segment(start, n).maxCoeff();
+      if (start < 0) continue;
+      const Eigen::VectorXd ratio =
+          (inflated.diagonal().segment(start, n).array() / C.diagonal().segment(start, n).array())
+              .sqrt();
+      result_.sigma_inflation[b] = ratio.maxCoeff();
     }
-    const Eigen::MatrixXd inflated = scale.asDiagonal() * C * scale.asDiagonal();
     for (int c = 0; c < kNumCameras; ++c)
       if (offset[c] >= 0)
         intrinsics_covariance_[c] = inflated.block(offset[c], offset[c], size(c), size(c));

@@ -268,14 +268,22 @@ void StreamingEkf::ProcessImu(const ImuSample& sample) {
   have_prev_imu_ = true;
 }
 
-bool StreamingEkf::AgreesWithARecentRejection(const io::VoMeasurement& row) const {
+Eigen::Matrix3d StreamingEkf::GyroAttitudeAt(const ImuSample& at) const {
+  // R_gyro_ is at the last processed sample; a row lies between it and the next one.
+  if (!have_prev_imu_ || at.t_ns <= prev_imu_.t_ns) return R_gyro_;
+  return R_gyro_ * ExpSO3<double>(0.5e-9 * static_cast<double>(at.t_ns - prev_imu_.t_ns) *
+                                  (prev_imu_.gyro + at.gyro));
+}
+
+bool StreamingEkf::AgreesWithARecentRejection(const io::VoMeasurement& row,
+                                              const Eigen::Matrix3d& R_gyro) const {
   const VoPoseOfImu pose = ImuPoseFromVo(row, *sensors_.cams[row.camera]);
   const double variance = pose.covariance.topLeftCorner<3, 3>().trace() / 3.0;
   // The raw gyro: the filter's bias may be what went wrong; its prior sigma bounds the true one.
   const double bias_sigma = options_.prior.gyro_bias_sigma;
   for (const RejectedRow& earlier : recent_rejections_) {
     const double dt = 1e-9 * static_cast<double>(row.t_ns - earlier.t_ns);
-    const Eigen::Matrix3d predicted = earlier.R_T_I * earlier.R_gyro.transpose() * R_gyro_;
+    const Eigen::Matrix3d predicted = earlier.R_T_I * earlier.R_gyro.transpose() * R_gyro;
     const Eigen::Vector3d e = LogSO3<double>(predicted.transpose() * pose.R_T_I);
     const double total = variance + earlier.rotation_variance + bias_sigma * bias_sigma * dt * dt;
     if (e.squaredNorm() / total <= confirm_threshold_) return true;
@@ -289,10 +297,10 @@ void StreamingEkf::PruneRejections(int64_t now_ns) {
     recent_rejections_.pop_front();
 }
 
-void StreamingEkf::RememberRejection(const io::VoMeasurement& row) {
+void StreamingEkf::RememberRejection(const io::VoMeasurement& row, const Eigen::Matrix3d& R_gyro) {
   const VoPoseOfImu pose = ImuPoseFromVo(row, *sensors_.cams[row.camera]);
   recent_rejections_.push_back(
-      {row.t_ns, pose.R_T_I, pose.covariance.topLeftCorner<3, 3>().trace() / 3.0, R_gyro_});
+      {row.t_ns, pose.R_T_I, pose.covariance.topLeftCorner<3, 3>().trace() / 3.0, R_gyro});
 }
 
 void StreamingEkf::ConfirmStaticStart(const io::VoMeasurement& row) {
@@ -483,9 +491,10 @@ void StreamingEkf::HandleGroup(const std::vector<io::VoMeasurement>& rows,
         // A row with no agreeing partner waits for the next; after twice the count of rejections
         // it is taken all the same (rows too sparse to pair must not stop re-initialisation).
         PruneRejections(row.t_ns);
-        const bool agrees = AgreesWithARecentRejection(row) ||
+        const Eigen::Matrix3d R_gyro = GyroAttitudeAt(sample_at_t);
+        const bool agrees = AgreesWithARecentRejection(row, R_gyro) ||
                             consecutive_rejections_ >= 2 * options_.reinit_after_rejections;
-        RememberRejection(row);
+        RememberRejection(row, R_gyro);
         const int rejected = consecutive_rejections_;  // InitializeFromVo resets it
         if (options_.reinit_after_rejections > 0 &&
             consecutive_rejections_ >= options_.reinit_after_rejections && agrees &&

@@ -222,9 +222,11 @@ class StreamingEkf {
     double rotation_variance = 0.0;  // rad^2 per axis
     Eigen::Matrix3d R_gyro;          // R_gyro_ at the row
   };
-  bool AgreesWithARecentRejection(const io::VoMeasurement& row) const;
+  Eigen::Matrix3d GyroAttitudeAt(const ImuSample& at) const;  // R_gyro_ advanced to `at`
+  bool AgreesWithARecentRejection(const io::VoMeasurement& row,
+                                  const Eigen::Matrix3d& R_gyro) const;
   void PruneRejections(int64_t now_ns);
-  void RememberRejection(const io::VoMeasurement& row);
+  void RememberRejection(const io::VoMeasurement& row, const Eigen::Matrix3d& R_gyro);
   std::deque<RejectedRow> recent_rejections_;
   Eigen::Matrix3d R_gyro_ = Eigen::Matrix3d::Identity();  // raw gyro integrated (no bias)
   int gyro_steps_ = 0;

@@ -167,7 +167,12 @@ bool CsvReader::Next() {
       std::vector<std::string_view> other_fields;
       SplitFields(row_.text_, other, &other_fields);
       std::string found = std::to_string(row_.fields_.size());
-      if (other_fields.size() >= column_names_.size())
+      // Only a row without its own separator at all (not one with a comma missing).
+      const bool own_separator =
+          separator_ == CsvSeparator::kComma
+              ? row_.text_.find(',') != std::string::npos
+              : Trim(row_.text_).find_first_of(" \t") != std::string_view::npos;
+      if (!own_separator && other_fields.size() >= column_names_.size())
         found += other == CsvSeparator::kComma
                      ? " (its fields are separated by commas: a CSV file, where a "
                        "space-separated TUM file is expected)"

@@ -82,8 +82,10 @@ YamlNode YamlNode::LoadString(const std::string& text, const std::filesystem::pa
       std::istringstream lines(text);
       std::string content;
       for (int k = 0; k < line && std::getline(lines, content); ++k) {
-        const size_t indent_end = content.find_first_not_of(" \t");
-        if (content.substr(0, indent_end).find('\t') != std::string::npos) {
+        const size_t indent_end = content.find_first_not_of(" \t\r");
+        // A blank line may hold tabs; an indented one may not.
+        if (indent_end != std::string::npos &&
+            content.substr(0, indent_end).find('\t') != std::string::npos) {
           tab = " (line " + std::to_string(k + 1) + " is indented with a tab, which YAML forbids)";
           break;
         }

@@ -443,7 +443,7 @@ TEST(DualspecCalibrationTest, SigmasIncludeErrorsSharedByAView) {
   // Each image's corners share an error (a shift of 0.3 px per axis, drawn per image, on top of
   // the independent 0.1 / 0.05 px): what a bent board or a lens-model misfit does. The
   // corner-noise model alone is then far too confident (thermal fx: RMS error/sigma 5.2); with the
-  // spread over the stems the RMS is 0.9-1.5 (the cluster estimate is biased low with 20 stems).
+  // spread over the stems the RMS is 0.7-1.5 (the cluster estimate is biased low with 20 stems).
   constexpr int kSeeds = 20;
   std::array<Eigen::Vector4d, 2> sum_squares = {Eigen::Vector4d::Zero(), Eigen::Vector4d::Zero()};
   Eigen::Matrix<double, 6, 1> extrinsic_sum_squares = Eigen::Matrix<double, 6, 1>::Zero();
