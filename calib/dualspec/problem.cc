@@ -940,6 +940,35 @@ class DualProblem {
   // (its own pose is at its optimum). Each parameter's sigma is scaled by k_i = sqrt(max(1,
   // C_s,ii / C_ii)) with the correlations kept (C_s itself has rank <= stems - 1, and is noisy
   // with few stems), then raised to C wherever that fell below it.
+  // The covariance of the calibrated cameras' intrinsics then T_C1_C0 (both cameras), each in its
+  // tangent space, from the stored blocks.
+  Eigen::MatrixXd SharedTangentCovariance() const {
+    std::array<Eigen::Index, kNumCameras> offset = {0, 0};
+    Eigen::Index d = 0;
+    for (int c = 0; c < kNumCameras; ++c) {
+      if (!calibrated_[c]) continue;
+      offset[c] = d;
+      d += intrinsics_covariance_[c].rows();
+    }
+    const Eigen::Index e = d;
+    if (both_) d += 6;
+    Eigen::MatrixXd C = Eigen::MatrixXd::Zero(d, d);
+    for (int c = 0; c < kNumCameras; ++c)
+      if (calibrated_[c])
+        C.block(offset[c], offset[c], intrinsics_covariance_[c].rows(),
+                intrinsics_covariance_[c].rows()) = intrinsics_covariance_[c];
+    if (both_) {
+      const Eigen::Index n0 = intrinsics_covariance_[0].rows();
+      const Eigen::Index n1 = intrinsics_covariance_[1].rows();
+      C.block(0, n0, n0, n1) = intrinsics01_covariance_;
+      C.block(0, e, n0, 6) = intrinsics0_extrinsic_covariance_;
+      C.block(n0, e, n1, 6) = intrinsics1_extrinsic_covariance_;
+      C.block<6, 6>(e, e) = extrinsic_tangent_covariance_;
+      C.triangularView<Eigen::StrictlyLower>() = C.transpose();
+    }
+    return C;
+  }
+
   void InflateForErrorsSharedByAView(double s2) {
     result_.sigma_inflation = {1.0, 1.0, 1.0, 1.0};
     // The shared parameters in tangent order: the calibrated cameras' intrinsics, T_C1_C0.
@@ -947,30 +976,22 @@ class DualProblem {
     std::array<int, kNumCameras> offset = {-1, -1};
     int d = 0;
     for (int c = 0; c < kNumCameras; ++c) {
-      if (!calibrated_[c] || !problem_->HasParameterBlock(intrinsics_[c].data())) continue;
+      if (!calibrated_[c]) continue;
+      if (!problem_->HasParameterBlock(intrinsics_[c].data())) return;
       blocks.push_back(intrinsics_[c].data());
       offset[c] = d;
       d += NumFreeIntrinsics(options_.models[c]);
     }
-    const bool extrinsic = both_ && problem_->HasParameterBlock(extrinsic_.data());
+    const bool extrinsic = both_;
     const int e = d;
     if (extrinsic) {
+      if (!problem_->HasParameterBlock(extrinsic_.data())) return;
       blocks.push_back(extrinsic_.data());
       d += 6;
     }
     if (blocks.empty()) return;
     const auto size = [&](int c) { return NumFreeIntrinsics(options_.models[c]); };
-    Eigen::MatrixXd C = Eigen::MatrixXd::Zero(d, d);  // the model's covariance
-    for (int c = 0; c < kNumCameras; ++c)
-      if (offset[c] >= 0)
-        C.block(offset[c], offset[c], size(c), size(c)) = intrinsics_covariance_[c];
-    if (extrinsic) {
-      C.block(offset[0], offset[1], size(0), size(1)) = intrinsics01_covariance_;
-      C.block(offset[0], e, size(0), 6) = intrinsics0_extrinsic_covariance_;
-      C.block(offset[1], e, size(1), 6) = intrinsics1_extrinsic_covariance_;
-      C.block<6, 6>(e, e) = extrinsic_tangent_covariance_;
-      C.triangularView<Eigen::StrictlyLower>() = C.transpose();
-    }
+    const Eigen::MatrixXd C = SharedTangentCovariance();  // the model's
     const Eigen::MatrixXd G = C / s2;
 
     ceres::Problem::EvaluateOptions eo;
@@ -1161,19 +1182,13 @@ class DualProblem {
           result_.extrinsic_covariance.diagonal().cwiseMax(0.0).cwiseSqrt();
       result_.rotation_sigma_deg = sigma.head<3>() * 180.0 / kPi;
       result_.translation_sigma_mm = sigma.tail<3>() * 1000.0;
-      // [intrinsics 0; intrinsics 1; T_C1_C0 as [phi; p]], the extrinsic columns through G.
-      const Eigen::Index n0 = intrinsics_covariance_[0].rows();
-      const Eigen::Index n1 = intrinsics_covariance_[1].rows();
-      Eigen::MatrixXd& J = result_.joint_covariance;
-      J = Eigen::MatrixXd::Zero(n0 + n1 + 6, n0 + n1 + 6);
-      J.topLeftCorner(n0, n0) = intrinsics_covariance_[0];
-      J.block(n0, n0, n1, n1) = intrinsics_covariance_[1];
-      J.bottomRightCorner<6, 6>() = result_.extrinsic_covariance;
-      J.block(0, n0, n0, n1) = intrinsics01_covariance_;
-      J.block(0, n0 + n1, n0, 6) = intrinsics0_extrinsic_covariance_ * G.transpose();
-      J.block(n0, n0 + n1, n1, 6) = intrinsics1_extrinsic_covariance_ * G.transpose();
-      const Eigen::MatrixXd symmetric = J.selfadjointView<Eigen::Upper>();
-      J = symmetric;
+      // [intrinsics 0; intrinsics 1; T_C1_C0 as [phi; p]]: the tangent one, the extrinsic through
+      // G.
+      const Eigen::MatrixXd C = SharedTangentCovariance();
+      Eigen::MatrixXd T = Eigen::MatrixXd::Identity(C.rows(), C.cols());
+      T.bottomRightCorner<6, 6>() = G;
+      const Eigen::MatrixXd J = T * C * T.transpose();
+      result_.joint_covariance = 0.5 * (J + J.transpose());
     }
     result_.num_pairs_used = both_ ? CountPairs() : 0;
     for (const Stem& stem : stems_) {

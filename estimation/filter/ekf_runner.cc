@@ -254,13 +254,13 @@ void StreamingEkf::ProcessImu(const ImuSample& sample) {
   } else {
     ++counts.imu_before_init;
   }
-  if (have_prev_imu_) {
-    const int64_t dt_ns = sample.t_ns - prev_imu_.t_ns;
-    if (dt_ns > gap_threshold_ns_) {
+  // Only while rejected rows are held: their checks use the rotation between them, from any
+  // starting attitude, so a run without rejections does not integrate at all.
+  if (have_prev_imu_ && !recent_rejections_.empty()) {
+    if (sample.t_ns - prev_imu_.t_ns > gap_threshold_ns_) {
       recent_rejections_.clear();  // the gyro did not see the gap
     } else {
-      R_gyro_ = R_gyro_ * ExpSO3<double>(0.5e-9 * static_cast<double>(dt_ns) *
-                                         (prev_imu_.gyro + sample.gyro));
+      R_gyro_ = GyroAttitudeAt(sample);
       if (++gyro_steps_ % 1000 == 0) R_gyro_ = ProjectToSO3(R_gyro_);
     }
   }

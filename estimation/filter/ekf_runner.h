@@ -228,7 +228,8 @@ class StreamingEkf {
   void PruneRejections(int64_t now_ns);
   void RememberRejection(const io::VoMeasurement& row, const Eigen::Matrix3d& R_gyro);
   std::deque<RejectedRow> recent_rejections_;
-  Eigen::Matrix3d R_gyro_ = Eigen::Matrix3d::Identity();  // raw gyro integrated (no bias)
+  // Raw gyro integrated (no bias) while recent_rejections_ is not empty, from any start.
+  Eigen::Matrix3d R_gyro_ = Eigen::Matrix3d::Identity();
   int gyro_steps_ = 0;
   double tilt_gate_threshold_ = 0.0;  // chi-square(2) quantile of the gate probability
   // The VO confirmation of the static start: a reference row, then a later one that agrees.

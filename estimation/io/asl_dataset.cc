@@ -295,15 +295,21 @@ void WriteSensorsConfig(const std::filesystem::path& file, const SensorsConfig& 
 
 namespace {
 
+// The median, not the mean: dropouts and jitter do not move it. 0 with fewer than 2 samples.
+int64_t MedianImuIntervalNs(const std::vector<ImuSample>& imu) {
+  if (imu.size() < 2) return 0;
+  std::vector<int64_t> intervals(imu.size() - 1);
+  for (size_t k = 1; k < imu.size(); ++k) intervals[k - 1] = imu[k].t_ns - imu[k - 1].t_ns;
+  std::nth_element(intervals.begin(), intervals.begin() + intervals.size() / 2, intervals.end());
+  return intervals[intervals.size() / 2];
+}
+
 // Timestamps in another unit (µs, ms, s) pass every per-row check and make the IMU look like
 // 200 kHz or 0.2 mHz; the median interval tells, before the estimators make nonsense of it.
 void RefuseImplausibleImuInterval(const std::filesystem::path& file,
                                   const std::vector<ImuSample>& imu) {
   if (imu.size() < 3) return;
-  std::vector<int64_t> intervals(imu.size() - 1);
-  for (size_t k = 1; k < imu.size(); ++k) intervals[k - 1] = imu[k].t_ns - imu[k - 1].t_ns;
-  std::nth_element(intervals.begin(), intervals.begin() + intervals.size() / 2, intervals.end());
-  const double median_ns = static_cast<double>(intervals[intervals.size() / 2]);
+  const double median_ns = static_cast<double>(MedianImuIntervalNs(imu));
   const double rate_hz = 1e9 / median_ns;
   if (rate_hz >= kMinImuRateHz && rate_hz <= kMaxImuRateHz) return;
   std::string guess;
@@ -531,11 +537,7 @@ ImuRateCheck CheckImuRate(const AslDataset& dataset) {
   check.update_rate_hz = dataset.sensors.imu.update_rate_hz;
   const std::vector<ImuSample>& imu = dataset.imu;
   if (imu.size() < 2 || !(check.update_rate_hz > 0.0)) return check;
-  // The median, not the mean: dropouts and jitter do not move it.
-  std::vector<int64_t> intervals(imu.size() - 1);
-  for (size_t k = 1; k < imu.size(); ++k) intervals[k - 1] = imu[k].t_ns - imu[k - 1].t_ns;
-  std::nth_element(intervals.begin(), intervals.begin() + intervals.size() / 2, intervals.end());
-  check.median_interval_ns = intervals[intervals.size() / 2];
+  check.median_interval_ns = MedianImuIntervalNs(imu);
   if (check.median_interval_ns <= 0) return check;
   check.measured_rate_hz = 1e9 / static_cast<double>(check.median_interval_ns);
   const double nominal_s = 1.0 / check.update_rate_hz;
