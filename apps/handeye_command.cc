@@ -157,7 +157,8 @@ int Run() {
     out.T_C1_C0.emplace();
     copy(result.extrinsic, &*out.T_C1_C0);
   }
-  out.residual_rms_px = Eigen::Vector2d(result.rms_px[0], result.rms_px[1]);
+  for (int c = 0; c < 2; ++c)  // NaN (written as null): the camera's images were not used
+    if (result.num_points[c] > 0) out.residual_rms_px[c] = result.rms_px[c];
   out.num_poses = result.num_poses_used;
   out.robot_sigma_rotation_deg = result.robot_rotation_sigma_deg;
   out.robot_sigma_translation_mm = result.robot_translation_sigma_mm;

@@ -1212,11 +1212,12 @@ std::string SummarizeHandEye(const HandEyeResult& r) {
   line("T_" + H + "_C0", r.camera0);
   if (r.has_camera1) line("T_" + H + "_C1", r.camera1);
   line("T_" + W + "_K", r.board);
-  s << "  residual RMS: camera 0 " << io::FormatFixed(r.rms_px[0], 3) << " px (" << r.num_points[0]
-    << " points)";
-  if (r.num_points[1] > 0)
-    s << ", camera 1 " << io::FormatFixed(r.rms_px[1], 3) << " px (" << r.num_points[1]
-      << " points)";
+  s << "  residual RMS:";
+  for (int c = 0, listed = 0; c < 2; ++c) {
+    if (r.num_points[c] == 0) continue;  // images of that camera not given or not used
+    s << (listed++ ? ", camera " : " camera ") << c << " " << io::FormatFixed(r.rms_px[c], 3)
+      << " px (" << r.num_points[c] << " points)";
+  }
   s << "; robot corrections RMS " << io::FormatFixed(r.robot_rotation_rms_deg, 4) << " deg / "
     << io::FormatFixed(r.robot_translation_rms_mm, 3) << " mm\n";
   s << "  robot sigmas " << io::FormatFixed(r.robot_rotation_sigma_deg, 4) << " deg / "

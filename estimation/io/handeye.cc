@@ -1,6 +1,7 @@
 #include "estimation/io/handeye.h"
 
 #include <algorithm>
+#include <cmath>
 
 #include "estimation/io/csv.h"
 #include "estimation/io/error.h"
@@ -77,11 +78,21 @@ HandEyeCalibration ReadHandEye(const std::filesystem::path& file) {
     }
   }
   if (const auto rms = root.Find("residual_rms_px")) {
-    const std::vector<double> v = rms->AsDoubles();
-    if (v.size() != 1 && v.size() != 2)
-      rms->Fail("expected 1 or 2 values, found " + std::to_string(v.size()),
-                "write residual_rms_px: [cam0] or [cam0, cam1] (the cameras used)");
-    c.residual_rms_px = Eigen::Vector2d(v[0], v.size() == 2 ? v[1] : 0.0);
+    const std::vector<YamlNode> v = rms->IsSequence() ? rms->Elements() : std::vector<YamlNode>{};
+    const size_t cameras = c.has_camera1 ? 2 : 1;
+    if (v.size() != cameras)
+      rms->Fail(
+          "expected " + std::to_string(cameras) + " value(s), found " + std::to_string(v.size()),
+          c.has_camera1 ? "write residual_rms_px: [cam0, cam1] (null for a camera not used)"
+                        : "write residual_rms_px: [cam0] (the file has no second camera)");
+    for (size_t i = 0; i < v.size(); ++i) {
+      if (v[i].IsNull()) continue;  // stays NaN: not used
+      c.residual_rms_px[static_cast<Eigen::Index>(i)] = v[i].AsDouble();
+      if (c.residual_rms_px[static_cast<Eigen::Index>(i)] < 0.0)
+        v[i].Fail("negative RMS", "write the reprojection RMS in pixels (>= 0)");
+    }
+    if (std::isnan(c.residual_rms_px.x()) && std::isnan(c.residual_rms_px.y()))
+      rms->Fail("no camera has a value", "write the RMS of at least one camera used");
   }
   if (const auto n = root.Find("num_poses")) {
     c.num_poses = n->AsInt();
@@ -127,11 +138,15 @@ void WriteHandEye(const std::filesystem::path& file, const HandEyeCalibration& c
   for (const std::string& item : c.sigma_includes)
     includes += (includes.empty() ? "" : ", ") + item;
   yaml.String(0, "sigma_includes", includes.empty() ? "none" : includes);
-  // Only the cameras used: a 0 for the thermal camera of a visible-only run read as a perfect fit.
-  if (c.has_camera1)
-    yaml.Numbers(0, "residual_rms_px", {c.residual_rms_px.x(), c.residual_rms_px.y()});
-  else
-    yaml.Numbers(0, "residual_rms_px", {c.residual_rms_px.x()});
+  // A camera whose images were not used is null (a 0 would read as a perfect fit); a file without
+  // any fit (the simulator's truth) has no key.
+  const auto rms = [&](int i) -> std::optional<double> {
+    const double value = c.residual_rms_px[i];
+    return std::isnan(value) ? std::nullopt : std::optional<double>(value);
+  };
+  std::vector<std::optional<double>> values = {rms(0)};
+  if (c.has_camera1) values.push_back(rms(1));
+  if (rms(0) || rms(1)) yaml.NumbersOrNull(0, "residual_rms_px", values);
   yaml.Integer(0, "num_poses", c.num_poses);
   yaml.Key(0, "robot_sigma");
   yaml.Number(1, "rotation_deg", c.robot_sigma_rotation_deg);

@@ -12,12 +12,14 @@
 //     ...
 //   sigma_includes: cam0 intrinsics, T_C1_C0   # held calibration whose uncertainty the sigmas
 //                                      # include ("none": taken as exact)
-//   residual_rms_px: [cam0, cam1]      # final reprojection RMS per camera used ([cam0] alone)
+//   residual_rms_px: [cam0, cam1]      # final reprojection RMS per camera ([cam0] without camera
+//                                      # 1; null for a camera whose images were not used)
 //   num_poses: 20
 #pragma once
 
 #include <Eigen/Core>
 #include <filesystem>
+#include <limits>
 #include <optional>
 #include <string>
 #include <vector>
@@ -42,7 +44,9 @@ struct HandEyeCalibration {
   std::optional<HandEyeTransform> T_C1_C0;
   /// The held calibration whose uncertainty the sigmas include ("cam0 intrinsics", "T_C1_C0").
   std::vector<std::string> sigma_includes;
-  Eigen::Vector2d residual_rms_px = Eigen::Vector2d::Zero();  ///< y: 0 without camera 1
+  /// Per camera; NaN: the camera's images were not used (y is NaN without camera 1).
+  Eigen::Vector2d residual_rms_px =
+      Eigen::Vector2d::Constant(std::numeric_limits<double>::quiet_NaN());
   int num_poses = 0;
   double robot_sigma_rotation_deg = 0.0;  ///< the robot prior used (0: unknown)
   double robot_sigma_translation_mm = 0.0;

@@ -386,6 +386,23 @@ YamlWriter& YamlWriter::Numbers(int level, std::string_view key,
   return *this;
 }
 
+YamlWriter& YamlWriter::NumbersOrNull(int level, std::string_view key,
+                                      const std::vector<std::optional<double>>& values) {
+  std::string flow = "[";
+  for (size_t i = 0; i < values.size(); ++i) {
+    flow += i ? ", " : "";
+    if (!values[i]) {
+      flow += "null";
+    } else {
+      const std::string one = Flow({*values[i]}, key);
+      flow += one.substr(1, one.size() - 2);
+    }
+  }
+  BeginKey(level, key);
+  text_ += " " + flow + "]\n";
+  return *this;
+}
+
 YamlWriter& YamlWriter::Integers(int level, std::string_view key,
                                  const std::vector<int64_t>& values) {
   BeginKey(level, key);

@@ -90,6 +90,9 @@ class YamlWriter {
   /// A plain YAML boolean (`true` / `false`, unquoted).
   YamlWriter& Bool(int level, std::string_view key, bool value);
   YamlWriter& Numbers(int level, std::string_view key, const std::vector<double>& values);
+  /// A flow list whose missing entries are written as null (e.g. a camera that was not used).
+  YamlWriter& NumbersOrNull(int level, std::string_view key,
+                            const std::vector<std::optional<double>>& values);
   YamlWriter& Integers(int level, std::string_view key, const std::vector<int64_t>& values);
   /// "key:" then one "- [a, b, ...]" line per row (Kalibr's T_cn_cnm1 layout).
   YamlWriter& Matrix(int level, std::string_view key, const Eigen::MatrixXd& m);

@@ -3,6 +3,9 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <limits>
+
 #include "tests/io/io_test_util.h"
 #include "tests/test_support.h"
 
@@ -29,6 +32,17 @@ void ExpectSame(const HandEyeTransform& a, const HandEyeTransform& b) {
   EXPECT_EQ(a.sigma_translation_mm, b.sigma_translation_mm);
 }
 
+constexpr double kNotUsed = std::numeric_limits<double>::quiet_NaN();
+
+void ExpectSameRms(const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+  for (int i = 0; i < 2; ++i) {
+    EXPECT_EQ(std::isnan(a[i]), std::isnan(b[i])) << i;
+    if (!std::isnan(b[i])) {
+      EXPECT_EQ(a[i], b[i]) << i;
+    }
+  }
+}
+
 constexpr char kIdentity[] = "\n- [1, 0, 0, 0]\n- [0, 1, 0, 0]\n- [0, 0, 1, 0]\n- [0, 0, 0, 1]\n";
 
 TEST(HandEyeYaml, RoundTripBothSetups) {
@@ -40,7 +54,7 @@ TEST(HandEyeYaml, RoundTripBothSetups) {
     c.has_camera1 = eye_in_hand;
     c.camera1 = Transform(1.6, {0.02, 0.01, 1}, {0.0977, -0.0339, -0.0413}, 0.013);
     c.board = Transform(3.0, {1, 0.1, 0}, {0.53, 0.12, 0.09}, 0.021);
-    c.residual_rms_px = Eigen::Vector2d(0.123, eye_in_hand ? 0.2 : 0.0);
+    c.residual_rms_px = Eigen::Vector2d(0.123, eye_in_hand ? 0.2 : kNotUsed);
     c.num_poses = 21;
     c.robot_sigma_rotation_deg = 0.02;
     c.robot_sigma_translation_mm = 0.1;
@@ -61,7 +75,7 @@ TEST(HandEyeYaml, RoundTripBothSetups) {
     ExpectSame(back.board, c.board);
     EXPECT_EQ(back.has_camera1, c.has_camera1);
     if (c.has_camera1) ExpectSame(back.camera1, c.camera1);
-    EXPECT_EQ(back.residual_rms_px, c.residual_rms_px);
+    ExpectSameRms(back.residual_rms_px, c.residual_rms_px);
     // Without the thermal camera its RMS is not written (a 0 would read as a perfect fit).
     EXPECT_NE(
         text.find(eye_in_hand ? "residual_rms_px: [0.123, 0.2]\n" : "residual_rms_px: [0.123]\n"),
@@ -83,6 +97,32 @@ TEST(HandEyeYaml, RoundTripBothSetups) {
               std::string::npos)
         << text;
   }
+}
+
+TEST(HandEyeYaml, CameraNotUsedIsNullNotAPerfectFit) {
+  // A thermal-only image set with a pair camchain: camera 0 had no points.
+  const auto dir = dualspec::testing::ScratchDir("he");
+  HandEyeCalibration c;
+  c.camera0 = Transform(1.58, {0.01, 0.02, 1}, {0.0577, -0.0339, -0.0423}, 0.011);
+  c.has_camera1 = true;
+  c.camera1 = Transform(1.6, {0.02, 0.01, 1}, {0.0977, -0.0339, -0.0413}, 0.013);
+  c.board = Transform(3.0, {1, 0.1, 0}, {0.53, 0.12, 0.09}, 0.021);
+  c.residual_rms_px = Eigen::Vector2d(kNotUsed, 0.039);
+  const auto file = dir / "thermal_only.yaml";
+  WriteHandEye(file, c);
+  const std::string text = ReadText(file);
+  EXPECT_NE(text.find("residual_rms_px: [null, 0.039]\n"), std::string::npos) << text;
+  ExpectSameRms(ReadHandEye(file).residual_rms_px, c.residual_rms_px);
+
+  // One value for a file with two cameras, no value at all, a negative RMS: refused.
+  const std::string head = text.substr(0, text.find("residual_rms_px"));
+  const std::string tail = text.substr(text.find('\n', text.find("residual_rms_px")) + 1);
+  WriteText(file, head + "residual_rms_px: [0.1]\n" + tail);
+  EXPECT_CONTAINS(ErrorMessage([&] { ReadHandEye(file); }), "expected 2 value(s), found 1");
+  WriteText(file, head + "residual_rms_px: [null, null]\n" + tail);
+  EXPECT_CONTAINS(ErrorMessage([&] { ReadHandEye(file); }), "no camera has a value");
+  WriteText(file, head + "residual_rms_px: [0.1, -0.2]\n" + tail);
+  EXPECT_CONTAINS(ErrorMessage([&] { ReadHandEye(file); }), "negative RMS");
 }
 
 TEST(HandEyeYaml, FileWithoutSetupIsToldByItsKeys) {
