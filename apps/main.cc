@@ -4,6 +4,7 @@
 #include <glog/logging.h>
 
 #include <algorithm>
+#include <cstdlib>
 #include <cstring>
 #include <exception>
 #include <fstream>
@@ -16,6 +17,7 @@
 
 #include "apps/command.h"
 #include "estimation/io/error.h"
+#include "estimation/io/numbers.h"
 #include "estimation/io/output_set.h"
 #include "estimation/smoother/allocator_policy.h"
 
@@ -42,7 +44,11 @@ void PrintCommandHelp(const Command& command) {
   for (const std::string& name : command.flags) {
     gflags::CommandLineFlagInfo info;
     if (!gflags::GetCommandLineFlagInfo(name.c_str(), &info)) continue;
-    std::cout << "  --" << info.name << " (" << info.type << ", default \"" << info.default_value
+    // gflags keeps a double's default as "%.17g" ("0.10000000000000001"); show the shortest
+    // text that reads back as the same value ("0.1").
+    std::string value = info.default_value;
+    if (info.type == "double") value = io::FormatDouble(std::strtod(value.c_str(), nullptr));
+    std::cout << "  --" << info.name << " (" << info.type << ", default \"" << value
               << "\")\n      " << info.description << "\n";
   }
 }

@@ -208,6 +208,10 @@ TEST(SimulateCommandTest, HelpListsTheFlags) {
   EXPECT_EQ(run.exit_code, 0);
   for (const char* flag : {"--scenario", "--seed", "--duration", "--gravity", "--out"})
     EXPECT_TRUE(Contains(run.output, flag)) << run.output;
+  // A double's default as written in the code, not gflags' 17 digits (0.10000000000000001).
+  const ToolRun he = RunTool("simulate-handeye --help", dir / "log_he");
+  EXPECT_TRUE(Contains(he.output, "--sim_he_robot_sigma_mm (double, default \"0.1\")"))
+      << he.output;
 }
 
 }  // namespace
