@@ -1,6 +1,43 @@
 #include "apps/common_flags.h"
 
+#include <string>
+
 DEFINE_string(out, "", "output folder (created; files in it are written atomically)");
 DEFINE_string(dataset, "", "dataset folder in the ASL/EuRoC layout (docs/formats.md)");
 DEFINE_uint64(seed, 1, "random seed of generated data");
 DEFINE_string(board, "", "board.yaml (checkerboard: cols, rows, square_size; docs/formats.md)");
+
+// The standard EKF's options, for estimate and compare (which runs it before the smoothers).
+DEFINE_string(init, "vo",
+              "initialisation: vo (from the first VO row) or groundtruth (from the ground truth "
+              "at the first IMU sample, as the thesis did)");
+DEFINE_double(gate_probability, 0.999,
+              "chi-square gate of the standard EKF: VO rows with a NIS above this quantile "
+              "(6 dof) are rejected");
+DEFINE_string(static_init, "off",
+              "standard EKF: auto (zero-velocity updates while the IMU finds the rig at rest "
+              "at the start; assumes a target static in the inertial frame) or off");
+
+namespace dualspec::app {
+
+std::string EkfOptionsFromFlags(filter::EkfRunOptions* options) {
+  if (FLAGS_init == "vo") {
+    options->init = filter::InitMode::kVo;
+  } else if (FLAGS_init == "groundtruth") {
+    options->init = filter::InitMode::kGroundTruth;
+  } else {
+    return "unknown --init '" + FLAGS_init + "' (vo or groundtruth)";
+  }
+  if (!(FLAGS_gate_probability > 0.0 && FLAGS_gate_probability < 1.0))
+    return "--gate_probability must be in (0, 1)";
+  options->ekf.gate_probability = FLAGS_gate_probability;
+  if (FLAGS_static_init == "auto" || FLAGS_static_init == "off") {
+    options->static_init.mode =
+        FLAGS_static_init == "auto" ? filter::StaticInitMode::kAuto : filter::StaticInitMode::kOff;
+  } else {
+    return "unknown --static_init '" + FLAGS_static_init + "' (auto or off)";
+  }
+  return "";
+}
+
+}  // namespace dualspec::app

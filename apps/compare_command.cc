@@ -30,6 +30,9 @@ int Usage(const std::string& problem) { return UsageError("compare", problem); }
 std::string ReportPython() { return FLAGS_python.empty() ? io::DefaultPython() : FLAGS_python; }
 
 int Run() {
+  filter::EkfRunOptions ekf_options;  // the standard variant
+  if (const std::string problem = EkfOptionsFromFlags(&ekf_options); !problem.empty())
+    return Usage(problem);
   if (FLAGS_dataset.empty()) return Usage("--dataset is required (an ASL dataset folder)");
   if (FLAGS_out.empty()) return Usage("--out is required (the folder to write the results to)");
   const fs::path out = FLAGS_out;
@@ -54,7 +57,7 @@ int Run() {
               << rate.Warning((fs::path(FLAGS_dataset) / "sensors.yaml").string()) << "\n";
   smoother::ComparisonResult result;
   try {
-    result = smoother::RunComparison(dataset, filter::EkfRunOptions(), smoother::SmootherOptions());
+    result = smoother::RunComparison(dataset, ekf_options, smoother::SmootherOptions());
   } catch (const filter::EkfInputError& e) {
     std::cerr << "dualspec compare: error: " << FLAGS_dataset << ": " << e.what()
               << ". Nothing was written.\n";
@@ -102,12 +105,14 @@ int Run() {
 
 DUALSPEC_REGISTER_COMMAND(
     compare, "compare", "run ekf, window and batch on a dataset and compare them",
-    "dualspec compare --dataset DS --out OUT [--compare_report=false]\n\n"
+    "dualspec compare --dataset DS --out OUT [--init vo|groundtruth] [--gate_probability P] "
+    "[--static_init auto|off] [--compare_report=false]\n\n"
     "Runs the EKF, the sliding-window and the batch smoother over DS and writes each mode's "
     "outputs to OUT/<mode>/ (as `dualspec estimate`), the metrics table OUT/metrics.csv and "
     "OUT/metrics.md (ATE, RPE over 1 s and 10 s, NEES, runtime; metrics need ground truth) and "
     "OUT/report.html (positions against ground truth with the VO rows marked, errors with 3-sigma "
-    "bands; needs python3-matplotlib). See docs/smoother.md.",
-    {"dataset", "out", "compare_report", "python"}, Run);
+    "bands; needs python3-matplotlib). The EKF's flags are estimate's; the smoothers start from "
+    "its run. See docs/smoother.md.",
+    {"dataset", "out", "init", "gate_probability", "static_init", "compare_report", "python"}, Run);
 
 }  // namespace dualspec::app

@@ -25,22 +25,12 @@ DEFINE_string(mode, "ekf", "estimator: ekf, window or batch (smoothers, docs/smo
 DEFINE_string(variant, "standard",
               "ekf variant: standard (15-state error-state EKF with biases and gating) or "
               "thesis (the thesis' 10-state filter, equations corrected)");
-DEFINE_string(init, "vo",
-              "initialisation: vo (from the first VO row) or groundtruth (from the ground truth "
-              "at the first IMU sample, as the thesis did)");
-DEFINE_double(gate_probability, 0.999,
-              "chi-square gate of the standard variant: VO rows with a NIS above this quantile "
-              "(6 dof) are rejected");
 DEFINE_string(estimate_extrinsic, "",
               "--mode batch: cameras whose T_I_C the smoother estimates under a prior at "
               "sensors.yaml's value, e.g. cam1 or cam0,cam1; writes OUT/calibration.yaml");
 DEFINE_string(estimate_time_offset, "",
               "--mode batch: cameras whose time offset (t_imu = t_cam + td) the smoother "
               "estimates, e.g. cam1; writes OUT/calibration.yaml");
-DEFINE_string(static_init, "off",
-              "standard variant: auto (zero-velocity updates while the IMU finds the rig at rest "
-              "at the start; assumes a target static in the inertial frame) or off");
-
 namespace dualspec::app {
 namespace {
 
@@ -121,22 +111,8 @@ int Run() {
   } else {
     return Usage("unknown --variant '" + FLAGS_variant + "' (standard or thesis)");
   }
-  if (FLAGS_init == "vo") {
-    options.init = filter::InitMode::kVo;
-  } else if (FLAGS_init == "groundtruth") {
-    options.init = filter::InitMode::kGroundTruth;
-  } else {
-    return Usage("unknown --init '" + FLAGS_init + "' (vo or groundtruth)");
-  }
-  if (!(FLAGS_gate_probability > 0.0 && FLAGS_gate_probability < 1.0))
-    return Usage("--gate_probability must be in (0, 1)");
-  options.ekf.gate_probability = FLAGS_gate_probability;
-  if (FLAGS_static_init == "auto" || FLAGS_static_init == "off") {
-    options.static_init.mode =
-        FLAGS_static_init == "auto" ? filter::StaticInitMode::kAuto : filter::StaticInitMode::kOff;
-  } else {
-    return Usage("unknown --static_init '" + FLAGS_static_init + "' (auto or off)");
-  }
+  if (const std::string problem = EkfOptionsFromFlags(&options); !problem.empty())
+    return Usage(problem);
   if (FLAGS_dataset.empty()) return Usage("--dataset is required (an ASL dataset folder)");
   if (FLAGS_out.empty()) return Usage("--out is required (the folder to write the results to)");
   const fs::path out = FLAGS_out;

@@ -75,10 +75,31 @@ std::vector<std::string> FlagFileArgs(const std::string& files, int depth, std::
   return args;
 }
 
+const Command* FindCommand(const std::string& name) {
+  for (const Command& c : CommandRegistry())
+    if (c.name == name) return &c;
+  return nullptr;
+}
+
+/// "" when `command` reads flag `name` or no command lists it (glog's --v and the like); else
+/// why it is refused: gflags would accept another command's flag, which would then do nothing.
+std::string OtherCommandsFlag(const Command& command, const std::string& name) {
+  const auto reads = [&](const Command& c) {
+    return std::find(c.flags.begin(), c.flags.end(), name) != c.flags.end();
+  };
+  if (reads(command)) return "";
+  std::string owners;
+  for (const Command& c : CommandRegistry())
+    if (reads(c)) owners += (owners.empty() ? "`" : ", `") + c.name + "`";
+  if (owners.empty()) return "";
+  return "--" + name + " is not a flag of `" + command.name + "` (it is one of " + owners +
+         "), so it would do nothing here";
+}
+
 /// What is wrong with the flags, or "" (gflags itself would print an error and exit 1 without
-/// pointing to the help), including those of --flagfile files. Flags of other commands pass, as
-/// gflags accepts them; gflags' environment flags are left to it.
-std::string FlagProblem(const std::vector<std::string>& args, int depth = 0,
+/// pointing to the help), including those of --flagfile files. gflags' environment flags are
+/// left to it.
+std::string FlagProblem(const Command& command, const std::vector<std::string>& args, int depth = 0,
                         std::vector<std::string> undefok = {}) {
   // Names gflags is told to let pass (--undefok=a,b), here or where the flag file was named.
   for (const std::string& arg : args) {
@@ -107,7 +128,7 @@ std::string FlagProblem(const std::vector<std::string>& args, int depth = 0,
       }
       std::string problem;
       const std::vector<std::string> included = FlagFileArgs(files, depth, &problem);
-      if (problem.empty()) problem = FlagProblem(included, depth + 1, undefok);
+      if (problem.empty()) problem = FlagProblem(command, included, depth + 1, undefok);
       if (!problem.empty())
         return problem.rfind("--flagfile", 0) == 0 ? problem
                                                    : problem + " (in --flagfile " + files + ")";
@@ -116,11 +137,16 @@ std::string FlagProblem(const std::vector<std::string>& args, int depth = 0,
     gflags::CommandLineFlagInfo info;
     if (!gflags::GetCommandLineFlagInfo(name.c_str(), &info)) {
       if (name.rfind("no", 0) == 0 &&
-          gflags::GetCommandLineFlagInfo(name.substr(2).c_str(), &info) && info.type == "bool")
-        continue;  // --noflag (gflags takes --noflag=... as well)
+          gflags::GetCommandLineFlagInfo(name.substr(2).c_str(), &info) && info.type == "bool") {
+        // --noflag (gflags takes --noflag=... as well)
+        if (const std::string other = OtherCommandsFlag(command, name.substr(2)); !other.empty())
+          return other;
+        continue;
+      }
       if (std::find(undefok.begin(), undefok.end(), name) != undefok.end()) continue;
       return "unknown flag '--" + name + "'";
     }
+    if (const std::string other = OtherCommandsFlag(command, name); !other.empty()) return other;
     std::string value;
     if (eq != std::string::npos) {
       value = arg.substr(eq + 1);
@@ -136,12 +162,6 @@ std::string FlagProblem(const std::vector<std::string>& args, int depth = 0,
       return "--" + name + ": '" + value + "' is not a valid " + info.type;
   }
   return "";
-}
-
-const Command* FindCommand(const std::string& name) {
-  for (const Command& c : CommandRegistry())
-    if (c.name == name) return &c;
-  return nullptr;
 }
 
 // glog's lines as the tool's own: "dualspec <command>: warning: <text>" for the libraries'
@@ -214,7 +234,7 @@ int main(int argc, char** argv) {
   std::vector<char*> args{argv[0]};
   for (int i = 2; i < argc; ++i) args.push_back(argv[i]);
   if (const std::string problem =
-          FlagProblem(std::vector<std::string>(args.begin() + 1, args.end()));
+          FlagProblem(*command, std::vector<std::string>(args.begin() + 1, args.end()));
       !problem.empty())
     return UsageError(command->name, problem);
   int flag_argc = static_cast<int>(args.size());

@@ -73,6 +73,36 @@ TEST(CompareCommand, BadInputWritesNothing) {
   EXPECT_FALSE(fs::exists(out));
 }
 
+TEST(CompareCommand, RunsTheEkfWithEstimatesFlagsAndRefusesOtherCommandsFlags) {
+  const fs::path scratch = ScratchDir("flags");
+  const fs::path ds = MakeDataset(scratch);
+  const std::string flags = " --static_init auto --gate_probability 0.99";
+  const fs::path out = scratch / "cmp";
+  const testing::ToolRun compare = RunTool(
+      "compare --dataset " + ds.string() + flags + " --compare_report=false --out " + out.string(),
+      scratch / "cmp.log");
+  ASSERT_EQ(compare.exit_code, 0) << compare.output;
+  const fs::path ekf = scratch / "ekf";
+  const testing::ToolRun estimate =
+      RunTool("estimate --dataset " + ds.string() + flags + " --mode ekf --out " + ekf.string(),
+              scratch / "ekf.log");
+  ASSERT_EQ(estimate.exit_code, 0) << estimate.output;
+  // The same filter with the same options: the same trajectory, to the bit.
+  EXPECT_EQ(ReadText(out / "ekf" / "trajectory.tum"), ReadText(ekf / "trajectory.tum"));
+  EXPECT_EQ(ReadText(out / "ekf" / "updates.csv"), ReadText(ekf / "updates.csv"));
+
+  // A flag of another command would do nothing here: refused, nothing written.
+  const fs::path none = scratch / "none";
+  const testing::ToolRun other =
+      RunTool("compare --dataset " + ds.string() + " --mode batch --out " + none.string(),
+              scratch / "other.log");
+  EXPECT_EQ(other.exit_code, 64) << other.output;
+  EXPECT_NE(other.output.find("--mode is not a flag of `compare` (it is one of `estimate`)"),
+            std::string::npos)
+      << other.output;
+  EXPECT_FALSE(fs::exists(none));
+}
+
 TEST(CompareCommand, WritesTablesAndAReportThatChromiumRenders) {
   if (std::system("/usr/bin/python3 -c 'import matplotlib' > /dev/null 2>&1") != 0)
     GTEST_SKIP() << "python3-matplotlib not installed";
