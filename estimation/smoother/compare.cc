@@ -13,6 +13,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "estimation/io/numbers.h"
 #include "estimation/smoother/smoother_run.h"
 
 namespace dualspec::smoother {
@@ -36,6 +37,10 @@ std::string Num(double x, const char* format = "%.6g") {
   std::snprintf(buf, sizeof(buf), format, x);
   return buf;
 }
+
+/// For metrics.csv: the shortest text that reads back exactly; "nan" where the figure needs
+/// ground truth (pandas and numpy read it as missing).
+std::string Exact(double x) { return std::isfinite(x) ? io::FormatDouble(x) : "nan"; }
 
 struct Row {
   std::string mode;
@@ -126,8 +131,8 @@ std::string FormatComparisonCsv(const ComparisonResult& result) {
       "mode,ate_position_rms [m],ate_rotation_rms [deg],rpe_1s_translation_rms [m],"
       "rpe_10s_translation_rms [m],nees_full_mean,runtime [s]\n";
   for (const Row& r : Rows(result))
-    s += r.mode + "," + Num(r.ate_pos) + "," + Num(r.ate_rot) + "," + Num(r.rpe1) + "," +
-         Num(r.rpe10) + "," + Num(r.nees) + "," + Num(r.runtime) + "\n";
+    s += r.mode + "," + Exact(r.ate_pos) + "," + Exact(r.ate_rot) + "," + Exact(r.rpe1) + "," +
+         Exact(r.rpe10) + "," + Exact(r.nees) + "," + Exact(r.runtime) + "\n";
   return s;
 }
 
