@@ -240,10 +240,12 @@ void CsvReader::CheckHeader() {
 void IncreasingTimestamps::Check(const CsvRow& row, int64_t t_ns) {
   if (has_previous_ && t_ns <= previous_ns_) {
     const std::string where = " on line " + std::to_string(previous_line_);
+    const auto text = [&](int64_t ns) {
+      return seconds_ ? FormatNanosecondsAsSeconds(ns) : std::to_string(ns);
+    };
     row.Fail(t_ns == previous_ns_
-                 ? "duplicate timestamp " + std::to_string(t_ns) + " (also" + where + ")"
-                 : "timestamp " + std::to_string(t_ns) + " is earlier than " +
-                       std::to_string(previous_ns_) + where,
+                 ? "duplicate timestamp " + text(t_ns) + " (also" + where + ")"
+                 : "timestamp " + text(t_ns) + " is earlier than " + text(previous_ns_) + where,
              "rows must be sorted by strictly increasing time: sort the file on its first "
              "column and remove duplicated rows");
   }

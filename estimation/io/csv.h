@@ -91,9 +91,13 @@ class CsvReader {
 /// Enforces strictly increasing timestamps down a file (sorted, no duplicates).
 class IncreasingTimestamps {
  public:
+  /// `seconds_in_file`: the file holds seconds (TUM), so messages quote them as seconds with 9
+  /// decimals; else as the integer nanoseconds the CSV holds (either way, text found in the file).
+  explicit IncreasingTimestamps(bool seconds_in_file = false) : seconds_(seconds_in_file) {}
   void Check(const CsvRow& row, int64_t t_ns);
 
  private:
+  bool seconds_;
   bool has_previous_ = false;
   int64_t previous_ns_ = 0;
   int previous_line_ = 0;

@@ -15,7 +15,7 @@ std::vector<StampedPose> ReadTum(const std::filesystem::path& file) {
                    "'timestamp tx ty tz qx qy qz qw' (seconds, metres, quaternion x,y,z,w)",
                    CsvSeparator::kWhitespace);
   std::vector<StampedPose> poses;
-  IncreasingTimestamps order;
+  IncreasingTimestamps order(/*seconds_in_file=*/true);
   while (reader.Next()) {
     const CsvRow& row = reader.row();
     StampedPose pose;
