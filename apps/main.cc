@@ -93,7 +93,7 @@ std::string OtherCommandsFlag(const Command& command, const std::string& name) {
     if (reads(c)) owners += (owners.empty() ? "`" : ", `") + c.name + "`";
   if (owners.empty()) return "";
   return "--" + name + " is not a flag of `" + command.name + "` (it is one of " + owners +
-         "), so it would do nothing here";
+         "), so it would do nothing here; remove it (or name it in --undefok)";
 }
 
 /// What is wrong with the flags, or "" (gflags itself would print an error and exit 1 without
@@ -134,19 +134,25 @@ std::string FlagProblem(const Command& command, const std::vector<std::string>& 
                                                    : problem + " (in --flagfile " + files + ")";
       continue;
     }
+    // --undefok also lets another command's flag pass (one flag file for several commands).
+    const auto allowed = [&](const std::string& n) {
+      return std::find(undefok.begin(), undefok.end(), n) != undefok.end();
+    };
     gflags::CommandLineFlagInfo info;
     if (!gflags::GetCommandLineFlagInfo(name.c_str(), &info)) {
       if (name.rfind("no", 0) == 0 &&
           gflags::GetCommandLineFlagInfo(name.substr(2).c_str(), &info) && info.type == "bool") {
         // --noflag (gflags takes --noflag=... as well)
-        if (const std::string other = OtherCommandsFlag(command, name.substr(2)); !other.empty())
-          return other;
+        const std::string other = OtherCommandsFlag(command, name.substr(2));
+        if (!other.empty() && !allowed(name.substr(2))) return other;
         continue;
       }
-      if (std::find(undefok.begin(), undefok.end(), name) != undefok.end()) continue;
+      if (allowed(name)) continue;
       return "unknown flag '--" + name + "'";
     }
-    if (const std::string other = OtherCommandsFlag(command, name); !other.empty()) return other;
+    if (const std::string other = OtherCommandsFlag(command, name);
+        !other.empty() && !allowed(name))
+      return other;
     std::string value;
     if (eq != std::string::npos) {
       value = arg.substr(eq + 1);

@@ -190,11 +190,15 @@ TEST(SimulateCommandTest, BadFlagsExitNonZeroAndWriteNothing) {
     EXPECT_FALSE(fs::exists(dir / "ds")) << file;
   }
   // --undefok where the file is named reaches the flags inside it, as in gflags.
-  { std::ofstream(dir / "good.flags") << "--scenario=nominal\n  --duration=20\n--other_tool=1\n"; }
+  // So does it for another command's flag (one flag file shared by several commands).
   {
-    const ToolRun run = RunTool(
-        "simulate --undefok=other_tool --flagfile='" + (dir / "good.flags").string() + "' " + out,
-        dir / "log_good");
+    std::ofstream(dir / "good.flags")
+        << "--scenario=nominal\n  --duration=20\n--other_tool=1\n--static_init=auto\n";
+  }
+  {
+    const ToolRun run = RunTool("simulate --undefok=other_tool,static_init --flagfile='" +
+                                    (dir / "good.flags").string() + "' " + out,
+                                dir / "log_good");
     EXPECT_EQ(run.exit_code, 0) << run.output;
     EXPECT_TRUE(fs::exists(dir / "ds" / "imu0" / "data.csv"));
     fs::remove_all(dir / "ds");
