@@ -100,7 +100,12 @@ ImuNoiseParams ReadImuNoise(const YamlNode& imu) {
               "write the IMU's sample rate in Hz");
   const auto figure = [&imu](const char* key, const char* unit, double limit) {
     const YamlNode node = imu.Get(key, std::string("add ") + key + ": <" + unit + ">");
-    return AtMost(node, NonNegative(node), limit, unit);
+    const double value = AtMost(node, NonNegative(node), limit, unit);
+    if (value > 0.0 && value < ImuNoiseParams::kMinNonZeroFigure)  // underflows when squared
+      node.Fail(FormatDouble(value) + " " + unit + " is below any real IMU (at least " +
+                    FormatDouble(ImuNoiseParams::kMinNonZeroFigure) + ", or 0 for an ideal sensor)",
+                "check the value and its unit (Kalibr's imu.yaml units)");
+    return value;
   };
   noise.gyroscope_noise_density = figure("gyroscope_noise_density", "rad/s/sqrt(Hz)", 1.0);
   noise.gyroscope_random_walk = figure("gyroscope_random_walk", "rad/s^2/sqrt(Hz)", 1.0);
@@ -132,10 +137,24 @@ CameraSensorConfig ReadCameraSensor(const YamlNode& cam) {
     position.Fail("base and per_metre must be >= 0 and not both 0",
                   "write vo_sigma_position: [base, per_metre] (sigma = base + per_metre * range)");
   }
+  // Bounds far outside any VO, so that a typing or unit error is named here rather than as an
+  // overflow in the filter's output (the sigma at 1 m between 1 nm and 1 km).
+  if (!(sigma[0] + sigma[1] >= kMinVoSigma) || sigma[0] > kMaxVoSigmaPosition ||
+      sigma[1] > kMaxVoSigmaPosition) {
+    position.Fail("[" + FormatDouble(sigma[0]) + ", " + FormatDouble(sigma[1]) +
+                      "] is outside any VO's range (base + per_metre between " +
+                      FormatDouble(kMinVoSigma) + " and " + FormatDouble(kMaxVoSigmaPosition) +
+                      " m at 1 m)",
+                  "write vo_sigma_position in metres: [base, per_metre], e.g. [0.005, 0.01]");
+  }
   config.vo_sigma_position_base = sigma[0];
   config.vo_sigma_position_per_metre = sigma[1];
-  config.vo_sigma_rotation = Positive(cam.Get("vo_sigma_rotation", "add vo_sigma_rotation: <rad>"),
-                                      "write the VO rotation standard deviation in rad");
+  const YamlNode rotation = cam.Get("vo_sigma_rotation", "add vo_sigma_rotation: <rad>");
+  config.vo_sigma_rotation = Positive(rotation, "write the VO rotation standard deviation in rad");
+  if (config.vo_sigma_rotation < kMinVoSigma || config.vo_sigma_rotation > M_PI)
+    rotation.Fail(FormatDouble(config.vo_sigma_rotation) + " rad is outside [" +
+                      FormatDouble(kMinVoSigma) + ", pi]",
+                  "write the VO rotation standard deviation in radians (not degrees)");
   return config;
 }
 
@@ -154,7 +173,12 @@ YamlWriter FormatSensors(const std::filesystem::path& file, const SensorsConfig&
     if (cam.name.empty()) refuse(CameraKey(c) + ": an empty name");
     if (!(base >= 0.0 && per_metre >= 0.0 && base + per_metre > 0.0))
       refuse(CameraKey(c) + ": vo_sigma_position must be >= 0 and not both 0");
-    if (!(cam.vo_sigma_rotation > 0.0)) refuse(CameraKey(c) + ": vo_sigma_rotation must be > 0");
+    if (!(base + per_metre >= kMinVoSigma && base <= kMaxVoSigmaPosition &&
+          per_metre <= kMaxVoSigmaPosition))
+      refuse(CameraKey(c) + ": vo_sigma_position outside the reader's range");
+    if (!(cam.vo_sigma_rotation >= kMinVoSigma && cam.vo_sigma_rotation <= M_PI))
+      refuse(CameraKey(c) + ": vo_sigma_rotation outside [" + FormatDouble(kMinVoSigma) +
+             ", pi] rad");
     if (cam.T_I_C.translation().stableNorm() > kMaxImuCameraDistance)
       refuse(CameraKey(c) + ": T_imu_cam more than " + FormatDouble(kMaxImuCameraDistance) +
              " m from the IMU");

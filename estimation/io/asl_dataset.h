@@ -39,6 +39,10 @@ inline constexpr double kMaxPosition = 1e8;
 inline constexpr double kMaxVelocity = 1e5;  ///< ground-truth velocity per axis, m/s
 /// IMU to camera (T_imu_cam translation), m: a rig on one vehicle; a value in mm is 1000x this.
 inline constexpr double kMaxImuCameraDistance = 10.0;
+/// VO sigmas (sensors.yaml): the position sigma at 1 m (m) and the rotation sigma (rad) at least
+/// this, the position terms at most kMaxVoSigmaPosition (m, m/m) and the rotation at most pi.
+inline constexpr double kMinVoSigma = 1e-9;
+inline constexpr double kMaxVoSigmaPosition = 1e3;
 
 /// One VO output: the pose of camera C in the target frame, T_T_C, measured at t_ns.
 struct VoMeasurement {

@@ -384,6 +384,19 @@ TEST(AslDataset, MalformedSensorsYamlNamesKeyAndLine) {
        "gravity_T: |gravity_T| = 1e+300 m/s^2 is not a gravity (at most 100)"},
       {"gyroscope_noise_density: 1.6968e-04", "gyroscope_noise_density: .nan",
        "gyroscope_noise_density", "imu0.gyroscope_noise_density: '.nan' is not finite"},
+      {"gyroscope_noise_density: 1.6968e-04", "gyroscope_noise_density: 1e-320",
+       "gyroscope_noise_density",
+       "imu0.gyroscope_noise_density: 1e-320 rad/s/sqrt(Hz) is below any real IMU (at least "
+       "1e-12, or 0 for an ideal sensor)"},
+      {"vo_sigma_rotation: 0.005", "vo_sigma_rotation: 1e308", "vo_sigma_rotation",
+       "cam0.vo_sigma_rotation: 1e+308 rad is outside [1e-09, pi] \u2014 write the VO rotation "
+       "standard deviation in radians (not degrees)"},
+      {"vo_sigma_rotation: 0.005", "vo_sigma_rotation: 5.0", "vo_sigma_rotation",
+       "cam0.vo_sigma_rotation: 5 rad is outside [1e-09, pi]"},
+      {"vo_sigma_position: [0.01, 0.02]", "vo_sigma_position: [1e308, 0.02]", "vo_sigma_position",
+       "cam0.vo_sigma_position: [1e+308, 0.02] is outside any VO's range"},
+      {"vo_sigma_position: [0.01, 0.02]", "vo_sigma_position: [1e-320, 0]", "vo_sigma_position",
+       "cam0.vo_sigma_position: [1e-320, 0] is outside any VO's range"},
       {"  name: thermal\n", "", "cam1:", "cam1: missing key 'name'"},
       {"  vo_sigma_rotation: 0.005\n", "", "cam0:", "cam0: missing key 'vo_sigma_rotation'"},
       {"vo_sigma_position: [0.01, 0.02]", "vo_sigma_position: 0.01", "vo_sigma_position",
@@ -461,7 +474,11 @@ TEST(AslDataset, FailedWriteWritesNothing) {
   d = MakeDataset();
   d.sensors.cams[1]->vo_sigma_rotation = 0.0;
   EXPECT_CONTAINS(ErrorMessage<OutputError>([&] { WriteAslDataset(dir / "ds", d); }),
-                  "refusing to write cam1: vo_sigma_rotation must be > 0");
+                  "refusing to write cam1: vo_sigma_rotation outside [1e-09, pi] rad");
+  d = MakeDataset();
+  d.sensors.imu.gyroscope_noise_density = 1e-320;  // a zero variance once squared
+  EXPECT_CONTAINS(ErrorMessage<OutputError>([&] { WriteAslDataset(dir / "ds", d); }),
+                  "gyroscope_noise_density is below any real IMU");
   d = MakeDataset();
   std::swap(d.imu[3], d.imu[4]);
   EXPECT_CONTAINS(ErrorMessage<OutputError>([&] { WriteAslDataset(dir / "ds", d); }),

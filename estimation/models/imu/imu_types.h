@@ -91,8 +91,12 @@ struct ImuNoiseParams {
              {"accelerometer_random_walk", accelerometer_random_walk}}};
   }
 
-  /// Empty when valid, else what is wrong: every figure must be finite and non-negative (zero
-  /// means an ideal sensor), the update rate finite and positive.
+  /// Smallest non-zero figure: far below any real IMU; below it the squared figures underflow
+  /// (a zero variance with an infinite information, which the smoothers cannot evaluate).
+  static constexpr double kMinNonZeroFigure = 1e-12;
+
+  /// Empty when valid, else what is wrong: every figure must be finite and either zero (an ideal
+  /// sensor) or at least kMinNonZeroFigure, the update rate finite and positive.
   std::string Validate() const {
     std::ostringstream why;
     if (!(std::isfinite(update_rate_hz) && update_rate_hz > 0.0))
@@ -100,6 +104,9 @@ struct ImuNoiseParams {
     for (const NamedFigure& f : Figures()) {
       if (!(std::isfinite(f.value) && f.value >= 0.0))
         why << f.name << " must be finite and non-negative (got " << f.value << "); ";
+      else if (f.value > 0.0 && f.value < kMinNonZeroFigure)
+        why << f.name << " is below any real IMU (got " << f.value << ", at least "
+            << kMinNonZeroFigure << " or 0); ";
     }
     std::string s = why.str();
     if (!s.empty()) s.resize(s.size() - 2);  // drop the trailing "; "
