@@ -214,6 +214,7 @@ class HandEyeProblem {
     std::map<std::string, int> stem_index;
     std::set<std::pair<std::string, int>> seen;
     int unmatched = 0, wrong_size = 0;
+    std::array<int, kNumCameras> pnp_failed = {0, 0}, pnp_solved = {0, 0};
     std::string example_unmatched, example_wrong_size;
     for (size_t v = 0; v < input_.views.size(); ++v) {
       const HandEyeView& in = input_.views[v];
@@ -275,8 +276,10 @@ class HandEyeProblem {
           view.sigma_px.push_back(sigma);
         }
         if (!SolvePnP(*cameras_[in.camera], in, &view.T_C_K)) {
+          ++pnp_failed[in.camera];
           reject("the board pose cannot be found from these points (PnP failed)");
         } else {
+          ++pnp_solved[in.camera];
           auto [it, inserted] = stem_index.emplace(in.stem, static_cast<int>(stems_.size()));
           if (inserted) {
             StemState stem;
@@ -298,6 +301,19 @@ class HandEyeProblem {
                                  " image(s) skipped, not of the size the camchain gives their "
                                  "camera; the first: " +
                                  example_wrong_size);
+    }
+    // A camera whose boards were all found but give no board pose through the camchain's model
+    // (e.g. distortion coefficients that fold the image) would drop out of the solve unseen.
+    for (int c = 0; c < kNumCameras; ++c) {
+      if (pnp_failed[c] == 0) continue;
+      const std::string cam = "cam" + std::to_string(c);
+      result_.warnings.push_back(
+          std::to_string(pnp_failed[c]) + " of the " +
+          std::to_string(pnp_failed[c] + pnp_solved[c]) + " " + kCameraNames[c] +
+          " views give no board pose through the camchain's " + cam + " model (PnP failed)" +
+          (pnp_solved[c] == 0 ? ", so " + std::string(kCameraNames[c]) + " is not in the solve"
+                              : "") +
+          ": check " + cam + "'s intrinsics and distortion_coeffs against these images");
     }
     if (unmatched > 0 && stems_.empty()) {
       std::string example_pose =

@@ -24,6 +24,8 @@ bool IsKnownSpectrum(const std::string& spectrum) {
   return spectrum == "visible" || spectrum == "thermal";
 }
 
+constexpr double kMaxDistortionCoefficient = 1e4;
+
 constexpr char kSupportedModels[] =
     "dualspec supports camera_model pinhole with distortion_model radtan or equidistant "
     "(Kalibr pinhole-radtan, pinhole-equi); recalibrate with one of those";
@@ -122,6 +124,15 @@ CameraIntrinsics ReadCamera(const YamlNode& cam, CamchainExtras* extras) {
     coeffs_node.Fail(
         std::to_string(coeffs.size()) + " coefficients for distortion_model " + distortion_name,
         DistortionLayout(camera.model));
+  }
+  // Real lenses stay far below this (|k| of a few, at most tens for a wide-angle radtan fit);
+  // beyond it a typing error that folds the whole image.
+  for (size_t i = 0; i < coeffs.size(); ++i) {
+    if (std::abs(coeffs[i]) > kMaxDistortionCoefficient)
+      coeffs_node.Fail("coefficient " + std::to_string(i + 1) + " is " + FormatDouble(coeffs[i]) +
+                           ", beyond any lens (at most " + FormatDouble(kMaxDistortionCoefficient) +
+                           " in magnitude)",
+                       DistortionLayout(camera.model));
   }
 
   const YamlNode resolution = cam.Get("resolution", "add resolution: [width, height] in pixels");

@@ -282,6 +282,25 @@ TEST(HandEyeProblem, ImageOfAnotherSizeThanTheCamchainsIsSkipped) {
   EXPECT_EQ(r.num_poses_used, 11);
 }
 
+TEST(HandEyeProblem, ViewsWithoutABoardPoseAreWarnedAbout) {
+  // A camchain whose model cannot take a camera's corners back to rays (a mistyped distortion
+  // coefficient, say) leaves no board pose for that camera's views: warned, not silent.
+  const HandEyeSimulation sim = DefaultHandEyeSimulation(HandEyeSetup::kEyeInHand, 12, 21, 0);
+  std::mt19937_64 rng(22);
+  HandEyeInput input = SyntheticHandEyeInput(sim, SampleHandEyePoses(sim), 0.15, &rng);
+  for (Eigen::Vector2d& pixel : input.views[3].pixels) pixel = Eigen::Vector2d(1e300, -1e300);
+  const HandEyeResult r = SolveHandEye(input, HandEyeOptions());
+  EXPECT_FALSE(r.views[3].used);
+  EXPECT_NE(r.views[3].reason.find("PnP failed"), std::string::npos) << r.views[3].reason;
+  bool warned = false;
+  for (const std::string& w : r.warnings)
+    warned = warned || w.find(
+                           "1 of the 12 camera 0 (visible) views give no board pose through "
+                           "the camchain's cam0 model") != std::string::npos;
+  EXPECT_TRUE(warned) << (r.warnings.empty() ? "" : r.warnings.front());
+  EXPECT_EQ(r.num_poses_used, 11);
+}
+
 /// A covariance with the given 1-sigmas and correlation `rho` between neighbouring entries of
 /// the pairs (0, 1) and (2, 3) (fx-fy and cx-cy are correlated in a real calibration).
 Eigen::MatrixXd CalibrationCovariance(const std::vector<double>& sigma, double rho) {
