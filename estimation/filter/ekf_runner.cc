@@ -570,10 +570,34 @@ void StreamingEkf::Finish() {
 }
 
 std::string PoorFitWarning(const EkfRunCounts& counts) {
-  int rows = 0, rejected = 0;
-  for (const EkfStreamCounts& s : counts.streams) {
-    rows += s.accepted + s.rejected_gate + s.used_for_init;
-    rejected += s.rejected_gate;
+  static_assert(io::kDatasetCameras == 2, "the per-stream check compares the two streams");
+  const auto rows_of = [](const EkfStreamCounts& s) {
+    return s.accepted + s.rejected_gate + s.used_for_init;
+  };
+  const auto misfit = [&](const EkfStreamCounts& s) {  // more than half of >= 10 rows
+    return rows_of(s) >= 10 && 2 * s.rejected_gate > rows_of(s);
+  };
+  int rows = 0, rejected = 0, misfit_streams = 0;
+  size_t misfit_stream = 0;
+  for (size_t c = 0; c < counts.streams.size(); ++c) {
+    rows += rows_of(counts.streams[c]);
+    rejected += counts.streams[c].rejected_gate;
+    if (misfit(counts.streams[c])) ++misfit_streams, misfit_stream = c;
+  }
+  // One stream the filter does not believe beside one it does: that stream's own calibration or
+  // file is off (a swapped quaternion in vo1, say), whether or not the run as a whole passes.
+  const EkfStreamCounts& other = counts.streams[1 - misfit_stream];
+  if (misfit_streams == 1 && rows_of(other) > 0 && !(2 * other.rejected_gate > rows_of(other))) {
+    const EkfStreamCounts& s = counts.streams[misfit_stream];
+    const std::string c = std::to_string(misfit_stream);
+    return "vo" + c + " does not fit this run (" + std::to_string(s.rejected_gate) + " of " +
+           std::to_string(rows_of(s)) + " rows rejected by the gate; vo" +
+           std::to_string(1 - misfit_stream) + " " + std::to_string(other.rejected_gate) + " of " +
+           std::to_string(rows_of(other)) + "): do not trust vo" + c +
+           ". Check sensors.yaml's cam" + c +
+           " (T_imu_cam, the VO sigmas), the quaternion order of vo" + c +
+           "/data.csv (w, x, y, z after the position) and that its timestamps share the IMU's "
+           "clock";
   }
   const bool many_rejected = rows >= 10 && 2 * rejected > rows;
   if (!many_rejected && counts.initialisations <= 3) return "";

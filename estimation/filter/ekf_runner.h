@@ -250,8 +250,9 @@ class StreamingEkf {
 EkfRunResult RunEkf(const io::AslDataset& dataset, const EkfRunOptions& options);
 
 /// A run the VO does not fit (more than half of >= 10 rows rejected by the gate, or more than 3
-/// initialisations) is not a result to trust: the text of a warning naming the usual causes, else
-/// "". The simulator's scenarios reject at most ~15% (washout) and initialise once or twice.
+/// initialisations), or one stream it does not fit (more than half of its >= 10 rows), is not a
+/// result to trust: the text of a warning naming the usual causes, else "". The simulator's
+/// scenarios reject at most ~15% (washout) and initialise once or twice.
 std::string PoorFitWarning(const EkfRunCounts& counts);
 
 /// Ground-truth metrics of a run (ATE on the per-sample poses, NEES on the covariance records).

@@ -93,7 +93,12 @@ ParseStatus ParseSecondsToNanoseconds(std::string_view text, int64_t* t_ns) {
 }
 
 std::string DescribeParseFailure(ParseStatus status, std::string_view text, const char* expected) {
-  const std::string quoted = "'" + std::string(text) + "'";
+  // A field of a corrupt file can be megabytes long: quote its start, and say how long it is.
+  constexpr size_t kMaxQuoted = 40;
+  const std::string quoted = text.size() <= kMaxQuoted
+                                 ? "'" + std::string(text) + "'"
+                                 : "'" + std::string(text.substr(0, kMaxQuoted)) + "...' (" +
+                                       std::to_string(text.size()) + " characters)";
   switch (status) {
     case ParseStatus::kOk:
       return quoted + " is valid";

@@ -371,6 +371,18 @@ TEST(ErrorStateEkfGating, PoorFitIsSaid) {
   counts.streams[1].rejected_gate = 0;
   counts.initialisations = 4;
   EXPECT_NE(PoorFitWarning(counts), "");
+  // One stream rejected almost whole beside one that fits (a swapped quaternion in vo1, say):
+  // the run as a whole passes, the stream is named.
+  counts.initialisations = 1;
+  counts.streams[0].accepted = 90;
+  counts.streams[1].accepted = 4;
+  counts.streams[1].rejected_gate = 5;
+  EXPECT_EQ(PoorFitWarning(counts), "");  // 5 of 9: fewer than 10 rows
+  counts.streams[1].rejected_gate = 6;
+  EXPECT_NE(PoorFitWarning(counts).find("vo1 does not fit this run (6 of 10 rows rejected by the "
+                                        "gate; vo0 0 of 91)"),
+            std::string::npos)
+      << PoorFitWarning(counts);
 }
 
 TEST(ErrorStateEkfGating, ReinitialisationSkipsAnOutlierEndingTheRejections) {

@@ -194,6 +194,12 @@ TEST(CsvReader, MalformedRowsNameFileLineAndColumn) {
   EXPECT_CONTAINS(msg, path + ":1: column 2 (x): '1.0abc' is not a number");
   EXPECT_CONTAINS(msg, " \u2014 ");  // "what — what to do"
 
+  // A megabyte-long field (a corrupt file) is quoted by its start, so the file name stays seen.
+  msg = ErrorMessage([&] { ReadAll(file, "1," + std::string(1 << 20, '7') + "x,3\n"); });
+  EXPECT_CONTAINS(msg, path + ":1: column 2 (x): '" + std::string(40, '7') +
+                           "...' (1048577 characters) is out of range");
+  EXPECT_LT(msg.size(), 400u);
+
   msg = ErrorMessage([&] { ReadAll(file, "1,,3\n"); });
   EXPECT_CONTAINS(msg, path + ":1: column 2 (x): empty field");
 
