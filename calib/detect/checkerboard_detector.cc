@@ -140,7 +140,40 @@ bool HeaderImageSize(const std::vector<uchar>& b, int64_t* width, int64_t* heigh
   return false;
 }
 
+/// A JPEG cut short (a copy interrupted, a full card) has no end-of-image marker after its scan
+/// data. OpenCV decodes it anyway, with the missing rows grey, and the board is then "not found"
+/// rather than the file named as damaged.
+bool TruncatedJpeg(const std::vector<uchar>& b) {
+  if (b.size() < 4 || b[0] != 0xFF || b[1] != 0xD8) return false;
+  size_t scan = std::string::npos;  // first SOS, found by walking the markers
+  for (size_t at = 2; at + 4 <= b.size();) {
+    if (b[at] != 0xFF) return false;  // not a marker: leave it to the decoder
+    if (b[at + 1] == 0xFF) {
+      ++at;
+      continue;
+    }
+    if (b[at + 1] == 0xDA) {
+      scan = at;
+      break;
+    }
+    at += 2 + BigEndian(b, at + 2, 2);
+  }
+  if (scan == std::string::npos) return true;  // ends before any scan data
+  for (size_t at = b.size() - 1; at > scan + 1; --at)
+    if (b[at - 1] == 0xFF && b[at] == 0xD9) return false;
+  return true;
+}
+
 }  // namespace
+
+bool ReadImageHeaderSize(const std::filesystem::path& file, int64_t* width, int64_t* height) {
+  std::ifstream in(file, std::ios::binary);
+  if (!in) return false;
+  std::vector<uchar> bytes(256 * 1024);  // a JPEG's SOF can follow a 64 kB EXIF block or two
+  in.read(reinterpret_cast<char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
+  bytes.resize(static_cast<size_t>(in.gcount()));
+  return HeaderImageSize(bytes, width, height);
+}
 
 GrayImage LoadGrayImage(const std::filesystem::path& file) {
   GrayImage result;
@@ -171,6 +204,10 @@ GrayImage LoadGrayImage(const std::filesystem::path& file) {
                    " pixels: larger than any calibration camera's, at most " +
                    std::to_string(kMaxImageSide) + " a side and " +
                    std::to_string(kMaxImagePixels / 1'000'000) + " Mpx)";
+    return result;
+  }
+  if (TruncatedJpeg(bytes)) {
+    result.error = "unreadable image (a JPEG cut short: no end-of-image marker)";
     return result;
   }
   cv::Mat decoded;

@@ -35,6 +35,9 @@ struct GrayImage {
 
 /// Reads an image file; never throws. Missing, empty, corrupt or 0-size files give an error.
 GrayImage LoadGrayImage(const std::filesystem::path& file);
+/// Width and height from a PNG, JPEG or binary PNM file's header, without decoding it; false
+/// when unknown (another format, an unreadable file, a header cut short).
+bool ReadImageHeaderSize(const std::filesystem::path& file, int64_t* width, int64_t* height);
 /// Converts a decoded image (8U, 16U or 32F; 1, 3 or 4 channels) to GrayImage.
 GrayImage ToGray(const cv::Mat& image);
 

@@ -3,6 +3,7 @@
 #include <glog/logging.h>
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <cctype>
 #include <cmath>
@@ -172,6 +173,30 @@ std::vector<BoardObservation> DetectImageSet(const ImageSet& set,
       if (!entry.files[camera].empty()) jobs.push_back({entry.files[camera], camera});
     }
   }
+  // An image of another size than its camera's others (another camera's file, a stray export)
+  // is named from its header, before decoding: a large one took minutes and gigabytes only to
+  // find no board. The size most images of the camera have is the camera's.
+  std::vector<std::string> odd_size(jobs.size());
+  {
+    std::array<std::map<std::pair<int64_t, int64_t>, int>, 2> sizes;
+    std::vector<std::pair<int64_t, int64_t>> header(jobs.size(), {0, 0});
+    for (size_t i = 0; i < jobs.size(); ++i)
+      if (ReadImageHeaderSize(jobs[i].file, &header[i].first, &header[i].second))
+        ++sizes[jobs[i].camera][header[i]];
+    for (size_t i = 0; i < jobs.size(); ++i) {
+      const auto& count = sizes[jobs[i].camera];
+      if (header[i].first <= 0 || count.size() < 2) continue;
+      const auto common = std::max_element(count.begin(), count.end(),
+                                           [](auto& a, auto& b) { return a.second < b.second; });
+      if (header[i] == common->first || common->second < 2 * count.at(header[i])) continue;
+      odd_size[i] = "the image is " + std::to_string(header[i].first) + "x" +
+                    std::to_string(header[i].second) + ", " + std::to_string(common->second) +
+                    " other " + (jobs[i].camera == 0 ? "visible" : "thermal") + " images are " +
+                    std::to_string(common->first.first) + "x" +
+                    std::to_string(common->first.second) +
+                    ": another camera's image or a wrong file (not searched)";
+    }
+  }
   std::vector<BoardObservation> observations(jobs.size());
   std::atomic<size_t> next{0};
   std::mutex mutex;
@@ -183,7 +208,15 @@ std::vector<BoardObservation> DetectImageSet(const ImageSet& set,
       const Job& job = jobs[i];
       BoardObservation obs;
       try {
-        obs = DetectCheckerboardInFile(job.file, set.board, job.camera, options.camera[job.camera]);
+        if (!odd_size[i].empty()) {
+          obs.stem = job.file.stem().string();
+          obs.image_path = job.file.string();
+          obs.camera = job.camera;
+          obs.reason = odd_size[i];
+        } else {
+          obs =
+              DetectCheckerboardInFile(job.file, set.board, job.camera, options.camera[job.camera]);
+        }
       } catch (const std::exception& e) {  // not expected: detection does not throw
         obs.stem = job.file.stem().string();
         obs.image_path = job.file.string();

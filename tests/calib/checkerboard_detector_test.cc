@@ -517,6 +517,20 @@ TEST(CheckerboardDetector, BadInputGivesAReasonAndNoCrash) {
   // A valid PNG to cut short.
   std::vector<uchar> png;
   cv::imencode(".png", cv::Mat(120, 160, CV_8U, cv::Scalar(90)), png);
+  // A JPEG cut short: OpenCV decodes it (the missing rows grey), so it is told by its end.
+  std::vector<uchar> jpg;
+  cv::Mat texture(120, 160, CV_8U);
+  cv::randu(texture, 0, 255);
+  cv::imencode(".jpg", texture, jpg);
+  {
+    const std::filesystem::path whole = dir / "whole.jpg";
+    std::ofstream(whole, std::ios::binary) << std::string(jpg.begin(), jpg.end());
+    int64_t width = 0, height = 0;
+    EXPECT_TRUE(ReadImageHeaderSize(whole, &width, &height));
+    EXPECT_EQ(width, 160);
+    EXPECT_EQ(height, 120);
+    EXPECT_TRUE(LoadGrayImage(whole).error.empty()) << LoadGrayImage(whole).error;
+  }
   std::mt19937_64 rng(3);
   std::string noise(4000, '\0');
   for (char& c : noise) c = static_cast<char>(rng() & 0xff);
@@ -525,6 +539,7 @@ TEST(CheckerboardDetector, BadInputGivesAReasonAndNoCrash) {
       write("random.png", noise),
       write("text.png", "this is not an image\n"),
       write("truncated.png", std::string(png.begin(), png.begin() + png.size() / 3)),
+      write("truncated.jpg", std::string(jpg.begin(), jpg.begin() + jpg.size() * 2 / 3)),
       dir / "missing.png",
       dir,  // a folder
   };

@@ -162,6 +162,34 @@ TEST(ImageSet, DetectsEveryImageInParallelWithReasonsAndProgress) {
             "image; thermal: 5 of 5 boards found");
 }
 
+TEST(ImageSet, AnImageOfAnotherSizeIsNamedAndNotSearched) {
+  // Another camera's image in visible/ (or a large export): named from its header, not decoded.
+  const std::filesystem::path dir = testing::ScratchDir("odd_size");
+  CalibrationSetSimulation sim;
+  sim.rig = DefaultSimulationRig(160);
+  sim.board = {9, 6, 0.04};
+  sim.sensors = {DefaultVisibleSensor(), DefaultThermalSensor()};
+  sim.num_pairs = 4;
+  sim.seed = 9;
+  const std::vector<SimulatedView> views = WriteSimulatedCalibrationSet(sim, dir);
+  // A thermal image (160x120) among the visible ones.
+  std::filesystem::copy_file(dir / "thermal" / (views[0].stem + ".png"),
+                             dir / "visible" / "odd.png");
+  const std::vector<BoardObservation> observations = DetectImageSet(ListImageSet(dir), {});
+  int found = 0;
+  for (const BoardObservation& obs : observations) {
+    if (obs.stem == "odd") {
+      EXPECT_FALSE(obs.found);
+      EXPECT_EQ(obs.reason,
+                "the image is 160x120, 4 other visible images are 640x480: another camera's image "
+                "or a wrong file (not searched)");
+    } else {
+      found += obs.found;
+    }
+  }
+  EXPECT_EQ(found, 8);  // the thermal original and every other image
+}
+
 TEST(ImageSet, CoverageOfTheFrame) {
   BoardObservation obs;
   obs.found = true;
