@@ -12,6 +12,7 @@
 #include "estimation/io/asl_dataset.h"
 #include "estimation/io/board.h"
 #include "estimation/io/camchain.h"
+#include "estimation/io/error.h"
 #include "estimation/io/tum.h"
 
 DEFINE_string(camchain, "",
@@ -77,11 +78,13 @@ int Run() {
   }
   if (!FLAGS_tum.empty()) {
     const std::vector<io::StampedPose> poses = io::ReadTum(FLAGS_tum);
-    std::cout << FLAGS_tum << ": " << poses.size() << " poses";
-    if (!poses.empty())
-      std::cout << std::fixed << std::setprecision(3) << ", "
-                << 1e-9 * static_cast<double>(poses.back().t_ns - poses.front().t_ns) << " s";
-    std::cout << "\n";
+    if (poses.empty())  // empty, header or comments only: no trajectory to use
+      throw io::InputError(FLAGS_tum, 0, "no poses",
+                           "a TUM trajectory has one line 'timestamp tx ty tz qx qy qz qw' per "
+                           "pose (seconds, metres, quaternion x, y, z, w)");
+    std::cout << FLAGS_tum << ": " << poses.size() << " poses" << std::fixed << std::setprecision(3)
+              << ", " << 1e-9 * static_cast<double>(poses.back().t_ns - poses.front().t_ns)
+              << " s\n";
     ++checked;
   }
   if (checked == 0) {

@@ -47,16 +47,6 @@ CsvReader OpenTable(const std::filesystem::path& file, const char* header) {
 }
 
 /// A unit or typing error (1e300 would overflow the estimators' arithmetic): the row is refused.
-void RefuseBeyond(const CsvRow& row, size_t first_column, const Eigen::Vector3d& v, double limit,
-                  const std::string& unit, const std::string& beyond, const std::string& symbol) {
-  for (int k = 0; k < 3; ++k) {
-    if (std::abs(v[k]) <= limit) continue;
-    row.Fail(row.DescribeColumn(first_column + k) + ": " + FormatDouble(v[k]) + " " + unit +
-                 " is beyond " + beyond + " (" + symbol + " <= " + FormatDouble(limit) + ")",
-             "remove or fix the row");
-  }
-}
-
 std::filesystem::path StreamFile(const std::filesystem::path& dir, const std::string& stream) {
   return dir / stream / "data.csv";
 }

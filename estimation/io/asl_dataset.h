@@ -34,9 +34,7 @@ inline constexpr double kMaxImuRateHz = 1e5;
 inline constexpr double kMaxImuRate = 100.0;            ///< rad/s per axis
 inline constexpr double kMaxImuSpecificForce = 2000.0;  ///< m/s^2 per axis (~200 g)
 inline constexpr double kMaxGravity = 100.0;            ///< m/s^2
-/// Positions (VO, ground truth) per axis, m: any relative navigation, with room (1e5 km).
-inline constexpr double kMaxPosition = 1e8;
-inline constexpr double kMaxVelocity = 1e5;  ///< ground-truth velocity per axis, m/s
+inline constexpr double kMaxVelocity = 1e5;             ///< ground-truth velocity per axis, m/s
 /// IMU to camera (T_imu_cam translation), m: a rig on one vehicle; a value in mm is 1000x this.
 inline constexpr double kMaxImuCameraDistance = 10.0;
 /// VO sigmas (sensors.yaml): the position sigma at 1 m (m) and the rotation sigma (rad) at least

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <cstdio>
 
 #include "estimation/io/atomic_file.h"
 #include "estimation/io/error.h"
@@ -117,8 +118,22 @@ int64_t CsvRow::SecondsAsNanoseconds(size_t column) const {
 }
 
 std::string CsvRow::Text(size_t column) const {
-  if (Field(column).empty()) FailField(column, "empty field", "fill in the field");
-  return std::string(Field(column));
+  const std::string_view field = Field(column);
+  if (field.empty()) FailField(column, "empty field", "fill in the field");
+  // A NUL or another control byte in a name (a corrupt file) would name no file, or a file
+  // other than the one printed.
+  for (size_t i = 0; i < field.size(); ++i) {
+    const unsigned char c = static_cast<unsigned char>(field[i]);
+    if (c < 0x20 || c == 0x7f) {
+      char code[8];
+      std::snprintf(code, sizeof(code), "0x%02x", c);
+      FailField(column,
+                std::string("a control character (byte ") + code + " after " + std::to_string(i) +
+                    " characters) in the name",
+                "write names of printable characters (the file may be corrupt)");
+    }
+  }
+  return std::string(field);
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -1,7 +1,9 @@
 #include "estimation/io/csv_geometry.h"
 
+#include <cmath>
 #include <string>
 
+#include "estimation/io/numbers.h"
 #include "estimation/io/rotation_checks.h"
 #include "estimation/models/geometry/so3.h"
 
@@ -58,6 +60,16 @@ void WriteQuaternionWxyz(CsvWriter& writer, const Eigen::Quaterniond& q) {
 
 void WriteQuaternionXyzw(CsvWriter& writer, const Eigen::Quaterniond& q) {
   WriteVector4(writer, QuaternionToXyzw(q));
+}
+
+void RefuseBeyond(const CsvRow& row, size_t first_column, const Eigen::Vector3d& v, double limit,
+                  const std::string& unit, const std::string& beyond, const std::string& symbol) {
+  for (int k = 0; k < 3; ++k) {
+    if (std::abs(v[k]) <= limit) continue;
+    row.Fail(row.DescribeColumn(first_column + k) + ": " + FormatDouble(v[k]) + " " + unit +
+                 " is beyond " + beyond + " (" + symbol + " <= " + FormatDouble(limit) + ")",
+             "remove or fix the row");
+  }
 }
 
 }  // namespace dualspec::io

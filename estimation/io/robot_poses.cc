@@ -4,10 +4,13 @@
 
 #include "estimation/io/csv.h"
 #include "estimation/io/csv_geometry.h"
+#include "estimation/io/numbers.h"
 
 namespace dualspec::io {
 namespace {
 
+// A robot's reach is metres; beyond this a typing error or a corrupt file.
+constexpr double kMaxRobotPosition = 1e4;
 constexpr char kHeader[] = "#stem,p_x,p_y,p_z [m],q_w,q_x,q_y,q_z";
 
 }  // namespace
@@ -27,6 +30,11 @@ std::vector<RobotPose> ReadRobotPoses(const std::filesystem::path& file) {
                "give each image stem one robot pose");
     }
     const Eigen::Vector3d p = ReadVector3(row, 1);
+    if (p.cwiseAbs().maxCoeff() > kMaxRobotPosition)
+      row.Fail("the flange is " + FormatDouble(p.cwiseAbs().maxCoeff()) +
+                   " m from the base along an axis, beyond any robot (at most " +
+                   FormatDouble(kMaxRobotPosition) + " m)",
+               "write T_B_E's translation in metres");
     pose.T_B_E = SE3d(ReadQuaternionWxyz(row, 4), p);
     poses.push_back(pose);
   }

@@ -22,6 +22,7 @@ std::vector<StampedPose> ReadTum(const std::filesystem::path& file) {
     pose.t_ns = row.SecondsAsNanoseconds(0);
     order.Check(row, pose.t_ns);
     const Eigen::Vector3d p = ReadVector3(row, 1);
+    RefuseBeyond(row, 1, p, kMaxPosition, "m", "any relative navigation", "|p|");
     pose.pose = SE3d(ReadQuaternionXyzw(row, 4), p);
     poses.push_back(pose);
   }

@@ -54,6 +54,14 @@ TEST(RobotPoses, MalformedInput) {
   WriteText(file, "a,0,0,0,0,0,0,0.5\n");
   EXPECT_CONTAINS(ErrorMessage([&] { ReadRobotPoses(file); }),
                   file.string() + ":1: column 5 (q_w) to column 8 (q_z): quaternion norm is 0.5");
+  // A corrupt file: a NUL in a stem, a position no robot reaches.
+  WriteText(file, std::string("v\0iew_0003,0,0,0,1,0,0,0\n", 25));
+  EXPECT_CONTAINS(
+      ErrorMessage([&] { ReadRobotPoses(file); }),
+      file.string() + ":1: column 1 (stem): a control character (byte 0x00 after 1 characters)");
+  WriteText(file, "a,0,1e308,0,1,0,0,0\n");
+  EXPECT_CONTAINS(ErrorMessage([&] { ReadRobotPoses(file); }),
+                  file.string() + ":1: the flange is 1e+308 m from the base along an axis");
 }
 
 }  // namespace

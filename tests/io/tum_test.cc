@@ -109,6 +109,8 @@ TEST(Tum, MalformedInputNamesFileAndLine) {
        ":1: the header names column 5 'qw' where the layout has 'qx'"},
       {ok + "2.0 0 0 0x 0 0 0 1\n", ":2: column 4 (tz): '0x' is not a number"},
       {ok + "2.0 nan 0 0 0 0 0 1\n", ":2: column 2 (tx): 'nan' is not finite"},
+      {ok + "2.0 1e308 0 0 0 0 0 1\n",
+       ":2: column 2 (tx): 1e+308 m is beyond any relative navigation (|p| <= 1e+08)"},
       {ok + "1.0 0 0 0 0 0 0 1\n", ":2: duplicate timestamp 1.000000000 (also on line 1)"},
       {ok + "0.5 0 0 0 0 0 0 1\n", ":2: timestamp 0.500000000 is earlier than 1.000000000"},
       {ok + "2.0 0 0 0 0 0 0 2\n",
