@@ -616,7 +616,8 @@ void CheckGravityAgainstImu(const AslDataset& dataset, const std::filesystem::pa
           "attitudes of " + std::to_string(n) + " rows, reads a median specific force of " +
           vec(median) + " m/s^2: the data's gravity_T is about " + vec(-median),
       "check the sign of gravity_T (it points down: [0, 0, -9.81] for a z-up target frame; [0, 0, "
-      "0] only in free fall) and the rotation of each camera's T_imu_cam");
+      "0] only in free fall), the rotation of each camera's T_imu_cam, and the quaternion order "
+      "of vo0/data.csv and vo1/data.csv (w, x, y, z after the position)");
 }
 
 ImuRateCheck UseMeasuredImuRate(AslDataset* dataset) {
