@@ -51,6 +51,8 @@ int Run() {
 
   io::AslDataset dataset = io::ReadAslDataset(FLAGS_dataset);  // InputError: exit 2
   io::CheckGravityAgainstImu(dataset, fs::path(FLAGS_dataset) / "sensors.yaml");
+  if (const std::string gt = io::GroundTruthRotationWarning(dataset); !gt.empty())
+    std::cerr << "dualspec compare: warning: " << gt << "\n";
   // A wrong update_rate would discretise the IMU noise with the wrong period (docs/formats.md).
   if (const io::ImuRateCheck rate = io::UseMeasuredImuRate(&dataset); rate.mismatch)
     std::cerr << "dualspec compare: warning: "

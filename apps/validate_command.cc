@@ -50,6 +50,8 @@ int Run() {
   if (!FLAGS_dataset.empty()) {
     const io::AslDataset dataset = io::ReadAslDataset(FLAGS_dataset);
     io::CheckGravityAgainstImu(dataset, std::filesystem::path(FLAGS_dataset) / "sensors.yaml");
+    if (const std::string gt = io::GroundTruthRotationWarning(dataset); !gt.empty())
+      std::cerr << "dualspec validate: warning: " << gt << "\n";
     std::cout << FLAGS_dataset << ": valid ASL dataset\n";
     for (const io::StreamSummary& s : io::SummarizeAslDataset(dataset))
       std::cout << "  " << io::FormatStreamSummary(s) << "\n";

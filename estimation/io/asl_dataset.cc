@@ -12,6 +12,7 @@
 #include "estimation/io/error.h"
 #include "estimation/io/numbers.h"
 #include "estimation/io/yaml_util.h"
+#include "estimation/models/geometry/so3.h"
 
 namespace dualspec::io {
 namespace {
@@ -618,6 +619,65 @@ void CheckGravityAgainstImu(const AslDataset& dataset, const std::filesystem::pa
       "check the sign of gravity_T (it points down: [0, 0, -9.81] for a z-up target frame; [0, 0, "
       "0] only in free fall), the rotation of each camera's T_imu_cam, and the quaternion order "
       "of vo0/data.csv and vo1/data.csv (w, x, y, z after the position)");
+}
+
+std::string GroundTruthRotationWarning(const AslDataset& dataset) {
+  if (!dataset.ground_truth || dataset.ground_truth->size() < 2 || dataset.imu.size() < 2)
+    return "";
+  const std::vector<GroundTruthState>& gt = *dataset.ground_truth;
+  const std::vector<ImuSample>& imu = dataset.imu;
+  std::array<std::vector<double>, 3> error;  // per window, rad/s: ground truth against gyro
+  std::vector<double> rate;                  // per window, the gyro's mean rate
+  size_t k = 0;                              // IMU sample at or before the window's start
+  for (size_t i = 0; i < gt.size();) {
+    size_t j = i + 1;
+    while (j < gt.size() && gt[j].t_ns - gt[i].t_ns < kGroundTruthCheckWindowNs) ++j;
+    if (j >= gt.size()) break;
+    const int64_t t0 = gt[i].t_ns, t1 = gt[j].t_ns;
+    const size_t start = i;
+    i = j;
+    if (t0 < imu.front().t_ns || t1 > imu.back().t_ns || t1 - t0 > 2 * kGroundTruthCheckWindowNs)
+      continue;
+    while (k + 1 < imu.size() && imu[k + 1].t_ns <= t0) ++k;
+    // The gyro held over each sample's interval, clipped to [t0, t1]; no integral over a gap.
+    Eigen::Quaterniond dq_gyro = Eigen::Quaterniond::Identity();
+    bool gap = false;
+    for (size_t m = k; m + 1 < imu.size() && imu[m].t_ns < t1; ++m) {
+      const int64_t a = std::max(imu[m].t_ns, t0), b = std::min(imu[m + 1].t_ns, t1);
+      gap = gap || imu[m + 1].t_ns - imu[m].t_ns > 100'000'000;
+      if (b > a) dq_gyro = dq_gyro * ExpQuaternion<double>(imu[m].gyro * (1e-9 * (b - a)));
+    }
+    if (gap) continue;
+    const double seconds = 1e-9 * static_cast<double>(t1 - t0);
+    const Eigen::Quaterniond dq_gt =
+        gt[start].T_T_I.rotation().conjugate() * gt[j].T_T_I.rotation();
+    const Eigen::Vector3d e = LogQuaternion<double>(dq_gt.conjugate() * dq_gyro) / seconds;
+    for (int c = 0; c < 3; ++c) error[c].push_back(e[c]);
+    rate.push_back(LogQuaternion<double>(dq_gyro).norm() / seconds);
+  }
+  const size_t n = rate.size();
+  if (n < 10) return "";
+  const auto median = [](std::vector<double> v) {
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
+  // A gyro bias is a constant error: its median is removed first (a turn-on bias of 0.05 rad/s
+  // left 0.0007 rad/s on the simulator's flight, a swapped quaternion 0.034).
+  const Eigen::Vector3d bias(median(error[0]), median(error[1]), median(error[2]));
+  std::vector<double> residual(n);
+  for (size_t w = 0; w < n; ++w)
+    residual[w] = (Eigen::Vector3d(error[0][w], error[1][w], error[2][w]) - bias).norm();
+  const double median_residual = median(residual), median_rate = median(rate);
+  if (median_residual <= kMaxGroundTruthRateMismatch || median_residual <= 0.5 * median_rate)
+    return "";
+  return "the ground truth's attitude does not follow the gyro: over " + std::to_string(n) +
+         " windows of " + FormatDouble(1e-9 * kGroundTruthCheckWindowNs) +
+         " s its rate differs from the gyro's by " + FormatFixed(median_residual, 3) +
+         " rad/s (median, a constant bias removed; the gyro turns at " +
+         FormatFixed(median_rate, 3) +
+         " rad/s), so its ATE and NEES mean little. Check the quaternion order of "
+         "state_groundtruth_estimate0/data.csv (w, x, y, z after the position) and that it is "
+         "T_T_I of the IMU, not of another body frame";
 }
 
 ImuRateCheck UseMeasuredImuRate(AslDataset* dataset) {

@@ -170,6 +170,17 @@ inline constexpr double kMaxGravityMismatch = 4.9;  ///< m/s^2: half of g
 inline constexpr int kMinGravityCheckRows = 10;
 void CheckGravityAgainstImu(const AslDataset& dataset, const std::filesystem::path& sensors_yaml);
 
+/// The ground truth's attitude against the gyro, before its ATE and NEES are trusted: over
+/// consecutive windows of kGroundTruthCheckWindowNs, the rate of the ground truth's rotation
+/// R_T_Iᵀ(t) R_T_I(t + w) against the gyro's integral over the window. With a constant bias
+/// removed (the component-wise median), a median difference above kMaxGroundTruthRateMismatch and
+/// above half the gyro's median rate (a quaternion order swapped, a ground truth of another body
+/// frame) gives the text of a warning; else "" (also with fewer than 10 windows). Mocap noise
+/// and bias drift stay far below it.
+inline constexpr int64_t kGroundTruthCheckWindowNs = 1'000'000'000;
+inline constexpr double kMaxGroundTruthRateMismatch = 0.01;  ///< rad/s
+std::string GroundTruthRotationWarning(const AslDataset& dataset);
+
 /// What estimate and compare do before they run: on a mismatch, sensors.imu.update_rate_hz
 /// becomes the measured rate, so that the noise of a sample is discretised with the interval the
 /// IMU really sampled at (and gaps are judged against it). Within the tolerance the file's value

@@ -207,6 +207,32 @@ TEST(RendezvousScenariosTest, ImuAndGroundTruthAgreeWithTheTrajectory) {
   ExpectSameSe3(SE3d(s.R_T_I, s.p_T_I) * sim.setup.vo[0].T_I_C, frame.T_T_C, "vo0 truth");
 }
 
+TEST(RendezvousScenariosTest, GroundTruthFollowsTheGyroAndASwappedQuaternionIsTold) {
+  // io::GroundTruthRotationWarning: silent on every scenario (2 seeds), also with a large
+  // constant gyro bias; a ground truth with q_w and q_z swapped is told.
+  for (RendezvousScenario scenario : AllRendezvousScenarios()) {
+    for (uint64_t seed : {1, 2}) {
+      const SimulatedRendezvous sim = SimulateRendezvous(scenario, seed);
+      EXPECT_EQ(io::GroundTruthRotationWarning(sim.dataset), "")
+          << ScenarioName(scenario) << " seed " << seed;
+    }
+  }
+  SimulatedRendezvous sim = SimulateRendezvous(RendezvousScenario::kNominal, 1);
+  io::AslDataset biased = sim.dataset;
+  for (ImuSample& sample : biased.imu) sample.gyro += Eigen::Vector3d(0.05, -0.03, 0.04);
+  EXPECT_EQ(io::GroundTruthRotationWarning(biased), "");
+  for (io::GroundTruthState& state : *sim.dataset.ground_truth) {
+    const Eigen::Quaterniond q = state.T_T_I.rotation();
+    state.T_T_I = SE3d(Eigen::Quaterniond(q.z(), q.x(), q.y(), q.w()), state.T_T_I.translation());
+  }
+  const std::string warning = io::GroundTruthRotationWarning(sim.dataset);
+  EXPECT_NE(warning.find("the ground truth's attitude does not follow the gyro: over 110 windows"),
+            std::string::npos)
+      << warning;
+  EXPECT_NE(warning.find("quaternion order of state_groundtruth_estimate0/data.csv"),
+            std::string::npos);
+}
+
 TEST(RendezvousScenariosTest, DeterministicPerSeed) {
   const SimulatedRendezvous a = SimulateRendezvous(RendezvousScenario::kWashout, 21);
   const SimulatedRendezvous b = SimulateRendezvous(RendezvousScenario::kWashout, 21);
