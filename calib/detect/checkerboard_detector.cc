@@ -167,6 +167,8 @@ bool TruncatedJpeg(const std::vector<uchar>& b) {
 }  // namespace
 
 bool ReadImageHeaderSize(const std::filesystem::path& file, int64_t* width, int64_t* height) {
+  std::error_code error;  // only files: opening a FIFO named like an image would block
+  if (!std::filesystem::is_regular_file(file, error)) return false;
   std::ifstream in(file, std::ios::binary);
   if (!in) return false;
   std::vector<uchar> bytes(256 * 1024);  // a JPEG's SOF can follow a 64 kB EXIF block or two

@@ -108,11 +108,14 @@ ImageSet ListImageSet(const std::filesystem::path& set_dir,
     set.has_folder[camera] = true;
     std::vector<std::filesystem::path> files;
     for (const auto& item : std::filesystem::directory_iterator(folder, error)) {
-      if (!item.is_regular_file(error)) continue;
+      std::error_code not_listed;  // a broken link's stat error is its own, not the folder's
+      const bool regular = item.is_regular_file(not_listed);
       if (!IsImageFile(item.path())) {
-        set.ignored_files.push_back(item.path());
+        if (regular) set.ignored_files.push_back(item.path());
         continue;
       }
+      // A broken link or a folder with an image's name is listed, so that detection names it
+      // ("unreadable image (not a file)") rather than its stem seeming to lack this camera.
       files.push_back(item.path());
     }
     if (error) {

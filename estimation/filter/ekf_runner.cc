@@ -584,10 +584,11 @@ std::string PoorFitWarning(const EkfRunCounts& counts) {
     rejected += counts.streams[c].rejected_gate;
     if (misfit(counts.streams[c])) ++misfit_streams, misfit_stream = c;
   }
-  // One stream the filter does not believe beside one it does: that stream's own calibration or
-  // file is off (a swapped quaternion in vo1, say), whether or not the run as a whole passes.
+  // One stream the filter does not believe beside one it clearly does (>= 10 rows, under 20%
+  // rejected): that stream's own calibration or file is off (a swapped quaternion in vo1, say),
+  // whether or not the run as a whole passes. Otherwise the causes they share are named below.
   const EkfStreamCounts& other = counts.streams[1 - misfit_stream];
-  if (misfit_streams == 1 && rows_of(other) > 0 && !(2 * other.rejected_gate > rows_of(other))) {
+  if (misfit_streams == 1 && rows_of(other) >= 10 && 5 * other.rejected_gate < rows_of(other)) {
     const EkfStreamCounts& s = counts.streams[misfit_stream];
     const std::string c = std::to_string(misfit_stream);
     return "vo" + c + " does not fit this run (" + std::to_string(s.rejected_gate) + " of " +

@@ -92,7 +92,7 @@ ImuNoiseParams ReadImuNoise(const YamlNode& imu) {
   const auto figure = [&imu](const char* key, const char* unit, double limit) {
     const YamlNode node = imu.Get(key, std::string("add ") + key + ": <" + unit + ">");
     const double value = AtMost(node, NonNegative(node), limit, unit);
-    if (value > 0.0 && value < ImuNoiseParams::kMinNonZeroFigure)  // underflows when squared
+    if (value > 0.0 && value < ImuNoiseParams::kMinNonZeroFigure)  // see kMinNonZeroFigure
       node.Fail(FormatDouble(value) + " " + unit + " is below any real IMU (at least " +
                     FormatDouble(ImuNoiseParams::kMinNonZeroFigure) + ", or 0 for an ideal sensor)",
                 "check the value and its unit (Kalibr's imu.yaml units)");
@@ -676,8 +676,9 @@ std::string GroundTruthRotationWarning(const AslDataset& dataset) {
          " rad/s (median, a constant bias removed; the gyro turns at " +
          FormatFixed(median_rate, 3) +
          " rad/s), so its ATE and NEES mean little. Check the quaternion order of "
-         "state_groundtruth_estimate0/data.csv (w, x, y, z after the position) and that it is "
-         "T_T_I of the IMU, not of another body frame";
+         "state_groundtruth_estimate0/data.csv (w, x, y, z after the position), that it is "
+         "T_T_I of the IMU, not of another body frame, and that its timestamps share the IMU's "
+         "clock";
 }
 
 ImuRateCheck UseMeasuredImuRate(AslDataset* dataset) {

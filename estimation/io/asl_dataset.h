@@ -175,9 +175,9 @@ void CheckGravityAgainstImu(const AslDataset& dataset, const std::filesystem::pa
 /// R_T_Iᵀ(t) R_T_I(t + w) against the gyro's integral over the window. With a constant bias
 /// removed (the component-wise median), a median difference above kMaxGroundTruthRateMismatch and
 /// above half the gyro's median rate (a quaternion order swapped, a ground truth of another body
-/// frame) gives the text of a warning; else "" (also with fewer than 10 windows). Mocap noise
-/// and bias drift stay far below it.
-inline constexpr int64_t kGroundTruthCheckWindowNs = 1'000'000'000;
+/// frame, another clock) gives the text of a warning; else "" (also with fewer than 10 windows).
+/// 4 s windows keep mocap noise (0.3 deg a sample: 0.002 rad/s) and bias drift far below it.
+inline constexpr int64_t kGroundTruthCheckWindowNs = 4'000'000'000;
 inline constexpr double kMaxGroundTruthRateMismatch = 0.01;  ///< rad/s
 std::string GroundTruthRotationWarning(const AslDataset& dataset);
 

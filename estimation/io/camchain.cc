@@ -24,7 +24,7 @@ bool IsKnownSpectrum(const std::string& spectrum) {
   return spectrum == "visible" || spectrum == "thermal";
 }
 
-constexpr double kMaxDistortionCoefficient = 1e4;
+constexpr double kMaxDistortionCoefficient = 1e6;
 
 constexpr char kSupportedModels[] =
     "dualspec supports camera_model pinhole with distortion_model radtan or equidistant "
@@ -125,8 +125,8 @@ CameraIntrinsics ReadCamera(const YamlNode& cam, CamchainExtras* extras) {
         std::to_string(coeffs.size()) + " coefficients for distortion_model " + distortion_name,
         DistortionLayout(camera.model));
   }
-  // Real lenses stay far below this (|k| of a few, at most tens for a wide-angle radtan fit);
-  // beyond it a typing error that folds the whole image.
+  // Real lenses stay far below this (|k| of a few; a poorly observed k3 of a narrow lens can
+  // reach thousands): beyond it a typing error or a corrupt file.
   for (size_t i = 0; i < coeffs.size(); ++i) {
     if (std::abs(coeffs[i]) > kMaxDistortionCoefficient)
       coeffs_node.Fail("coefficient " + std::to_string(i + 1) + " is " + FormatDouble(coeffs[i]) +
@@ -250,6 +250,11 @@ void WriteCamchain(const std::filesystem::path& file, const Camchain& camchain) 
     const std::string name = "cam" + std::to_string(i);
     const std::string problem = ValidateCameraIntrinsics(camera);
     if (!problem.empty()) refuse(name + ": " + problem);
+    for (Eigen::Index k = 4; k < camera.params.size(); ++k)  // the reader's bound
+      if (std::abs(camera.params[k]) > kMaxDistortionCoefficient)
+        refuse(name + ": distortion coefficient " + std::to_string(k - 3) + " is " +
+               FormatDouble(camera.params[k]) + ", beyond the reader's " +
+               FormatDouble(kMaxDistortionCoefficient) + " (the lens model does not fit)");
     const std::vector<double> params(camera.params.data(),
                                      camera.params.data() + camera.params.size());
 

@@ -162,7 +162,7 @@ TEST(ImageSet, DetectsEveryImageInParallelWithReasonsAndProgress) {
             "image; thermal: 5 of 5 boards found");
 }
 
-TEST(ImageSet, AnImageOfAnotherSizeIsNamedAndNotSearched) {
+TEST(ImageSet, AnImageOfAnotherSizeOrABrokenLinkIsNamed) {
   // Another camera's image in visible/ (or a large export): named from its header, not decoded.
   const std::filesystem::path dir = testing::ScratchDir("odd_size");
   CalibrationSetSimulation sim;
@@ -175,10 +175,17 @@ TEST(ImageSet, AnImageOfAnotherSizeIsNamedAndNotSearched) {
   // A thermal image (160x120) among the visible ones.
   std::filesystem::copy_file(dir / "thermal" / (views[0].stem + ".png"),
                              dir / "visible" / "odd.png");
+  // A broken link with an image's name: listed, and named as unreadable (not skipped).
+  std::filesystem::create_symlink(dir / "nowhere.png", dir / "visible" / "ghost.png");
   const std::vector<BoardObservation> observations = DetectImageSet(ListImageSet(dir), {});
   int found = 0;
+  bool ghost = false;
   for (const BoardObservation& obs : observations) {
-    if (obs.stem == "odd") {
+    if (obs.stem == "ghost") {
+      ghost = true;
+      EXPECT_TRUE(obs.unreadable);
+      EXPECT_EQ(obs.reason, "unreadable image (not a file)");
+    } else if (obs.stem == "odd") {
       EXPECT_FALSE(obs.found);
       EXPECT_EQ(obs.reason,
                 "the image is 160x120, 4 other visible images are 640x480: another camera's image "
@@ -188,6 +195,7 @@ TEST(ImageSet, AnImageOfAnotherSizeIsNamedAndNotSearched) {
     }
   }
   EXPECT_EQ(found, 8);  // the thermal original and every other image
+  EXPECT_TRUE(ghost);
 }
 
 TEST(ImageSet, CoverageOfTheFrame) {

@@ -284,7 +284,7 @@ TEST(Camchain, MalformedInputNamesFileLineAndKey) {
        "cam0.intrinsics: intrinsics beyond any camera (fx = 1e+300"},
       {"distortion typed wrong", "[-0.28340811, 0.07395907, 0.00019359, 1.76187114e-05]",
        "[-0.28340811, 1.0e308, 0.00019359, 1.76187114e-05]", "[-0.28340811, 1.0e308",
-       "cam0.distortion_coeffs: coefficient 2 is 1e+308, beyond any lens (at most 10000 in "
+       "cam0.distortion_coeffs: coefficient 2 is 1e+308, beyond any lens (at most 1e+06 in "
        "magnitude)"},
       {"huge resolution", "[640, 512]", "[1000000, 512]", "[1000000, 512]",
        "cam1.resolution: image size must be positive and at most 30000"},

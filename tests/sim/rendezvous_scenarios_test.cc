@@ -226,8 +226,9 @@ TEST(RendezvousScenariosTest, GroundTruthFollowsTheGyroAndASwappedQuaternionIsTo
     state.T_T_I = SE3d(Eigen::Quaterniond(q.z(), q.x(), q.y(), q.w()), state.T_T_I.translation());
   }
   const std::string warning = io::GroundTruthRotationWarning(sim.dataset);
-  EXPECT_NE(warning.find("the ground truth's attitude does not follow the gyro: over 110 windows"),
-            std::string::npos)
+  EXPECT_NE(
+      warning.find("the ground truth's attitude does not follow the gyro: over 27 windows of 4 s"),
+      std::string::npos)
       << warning;
   EXPECT_NE(warning.find("quaternion order of state_groundtruth_estimate0/data.csv"),
             std::string::npos);

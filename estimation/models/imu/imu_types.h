@@ -91,8 +91,8 @@ struct ImuNoiseParams {
              {"accelerometer_random_walk", accelerometer_random_walk}}};
   }
 
-  /// Smallest non-zero figure: far below any real IMU; below it the squared figures underflow
-  /// (a zero variance with an infinite information, which the smoothers cannot evaluate).
+  /// Smallest non-zero figure: far below any real IMU. Smaller ones give informations beyond
+  /// 1e24 (a subnormal one, once squared, a zero variance), which the smoothers cannot evaluate.
   static constexpr double kMinNonZeroFigure = 1e-12;
 
   /// Empty when valid, else what is wrong: every figure must be finite and either zero (an ideal
