@@ -101,15 +101,20 @@ TEST(ImageSet, BadSetsThrowInputErrors) {
   EXPECT_EQ(ListImageSet(dir).entries.size(), 1u);
 }
 
-TEST(ImageSet, DetectsEveryImageInParallelWithReasonsAndProgress) {
-  const std::filesystem::path dir = testing::ScratchDir("detect");
+/// Four rendered pairs (640x480 visible, 160x120 thermal, 9x6 board) in dir.
+std::vector<SimulatedView> WriteFourRenderedPairs(const std::filesystem::path& dir) {
   CalibrationSetSimulation sim;
   sim.rig = DefaultSimulationRig(160);
   sim.board = {9, 6, 0.04};
   sim.sensors = {DefaultVisibleSensor(), DefaultThermalSensor()};
   sim.num_pairs = 4;
   sim.seed = 9;
-  const std::vector<SimulatedView> views = WriteSimulatedCalibrationSet(sim, dir);
+  return WriteSimulatedCalibrationSet(sim, dir);
+}
+
+TEST(ImageSet, DetectsEveryImageInParallelWithReasonsAndProgress) {
+  const std::filesystem::path dir = testing::ScratchDir("detect");
+  const std::vector<SimulatedView> views = WriteFourRenderedPairs(dir);
   // A thermal image without a partner, a corrupt visible one, and a visible image without a
   // board.
   std::filesystem::copy_file(dir / "thermal" / (views[0].stem + ".png"),
@@ -165,13 +170,7 @@ TEST(ImageSet, DetectsEveryImageInParallelWithReasonsAndProgress) {
 TEST(ImageSet, AnImageOfAnotherSizeOrABrokenLinkIsNamed) {
   // Another camera's image in visible/ (or a large export): named from its header, not decoded.
   const std::filesystem::path dir = testing::ScratchDir("odd_size");
-  CalibrationSetSimulation sim;
-  sim.rig = DefaultSimulationRig(160);
-  sim.board = {9, 6, 0.04};
-  sim.sensors = {DefaultVisibleSensor(), DefaultThermalSensor()};
-  sim.num_pairs = 4;
-  sim.seed = 9;
-  const std::vector<SimulatedView> views = WriteSimulatedCalibrationSet(sim, dir);
+  const std::vector<SimulatedView> views = WriteFourRenderedPairs(dir);
   // A thermal image (160x120) among the visible ones.
   std::filesystem::copy_file(dir / "thermal" / (views[0].stem + ".png"),
                              dir / "visible" / "odd.png");
