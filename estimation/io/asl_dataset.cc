@@ -474,14 +474,14 @@ AslDataset ReadAslDataset(const std::filesystem::path& dir) {
   // Any stream may be missing (spec: a powered-down sensor), imu0 too; but a folder with
   // sensors.yaml and no stream at all is more likely a wrong path than a dataset.
   const std::filesystem::path imu_file = StreamFile(dir, "imu0");
-  if (std::filesystem::exists(imu_file, ec)) {
+  if (ExistsUnlessABrokenLink(imu_file)) {
     dataset.imu = ReadImuCsv(imu_file);
     if (dataset.imu.empty()) LOG(WARNING) << imu_file.string() << ": no IMU rows";
   } else {
     bool any_stream = false;
     for (int c = 0; c < kDatasetCameras; ++c)
-      any_stream = any_stream || std::filesystem::exists(StreamFile(dir, VoKey(c)), ec) ||
-                   std::filesystem::exists(StreamFile(dir, CameraKey(c)), ec);
+      any_stream = any_stream || ExistsUnlessABrokenLink(StreamFile(dir, VoKey(c))) ||
+                   ExistsUnlessABrokenLink(StreamFile(dir, CameraKey(c)));
     if (!any_stream) {
       throw InputError(imu_file, 0, "no stream found (neither imu0 nor vo0, vo1, cam0, cam1)",
                        std::string("an ASL dataset has imu0/data.csv with the header ") +
@@ -492,7 +492,7 @@ AslDataset ReadAslDataset(const std::filesystem::path& dir) {
 
   for (int c = 0; c < kDatasetCameras; ++c) {
     const std::filesystem::path vo_file = StreamFile(dir, VoKey(c));
-    if (std::filesystem::exists(vo_file, ec)) {
+    if (ExistsUnlessABrokenLink(vo_file)) {
       dataset.vo[c] = ReadVoCsv(vo_file, c);
     } else {
       VLOG(1) << vo_file.string() << " not present: " << VoKey(c) << " treated as blinded";
@@ -505,7 +505,7 @@ AslDataset ReadAslDataset(const std::filesystem::path& dir) {
           "add " + CameraKey(c) + " with name, T_imu_cam, vo_sigma_position and vo_sigma_rotation");
     }
     const std::filesystem::path image_file = StreamFile(dir, CameraKey(c));
-    if (std::filesystem::exists(image_file, ec)) {
+    if (ExistsUnlessABrokenLink(image_file)) {
       dataset.images[c] = ReadImageList(image_file);
       const StreamSummary summary = SummarizeImages(CameraKey(c), dataset.images[c]);
       if (summary.missing_files > 0)
@@ -517,8 +517,7 @@ AslDataset ReadAslDataset(const std::filesystem::path& dir) {
   }
 
   const std::filesystem::path truth_file = StreamFile(dir, kGroundTruthFolder);
-  if (std::filesystem::exists(truth_file, ec))
-    dataset.ground_truth = ReadGroundTruthCsv(truth_file);
+  if (ExistsUnlessABrokenLink(truth_file)) dataset.ground_truth = ReadGroundTruthCsv(truth_file);
   return dataset;
 }
 

@@ -139,6 +139,17 @@ std::string CsvRow::Text(size_t column) const {
 // ---------------------------------------------------------------------------------------------
 // CsvReader
 
+bool ExistsUnlessABrokenLink(const std::filesystem::path& file) {
+  std::error_code ec;
+  if (std::filesystem::exists(file, ec)) return true;
+  if (!std::filesystem::is_symlink(std::filesystem::symlink_status(file, ec))) return false;
+  const std::filesystem::path target = std::filesystem::read_symlink(file, ec);
+  throw InputError(
+      file, 0,
+      "a link that does not resolve (to '" + target.string() + "': missing, or links that loop)",
+      "point the link at the file, or remove it");
+}
+
 CsvReader::CsvReader(std::filesystem::path file, std::vector<std::string> column_names,
                      std::string layout, CsvSeparator separator)
     : file_(std::move(file)),
@@ -146,7 +157,7 @@ CsvReader::CsvReader(std::filesystem::path file, std::vector<std::string> column
       layout_(std::move(layout)),
       separator_(separator) {
   std::error_code ec;
-  if (!std::filesystem::exists(file_, ec))
+  if (!ExistsUnlessABrokenLink(file_))
     throw InputError(file_, 0, "file not found", "check the path (see docs/formats.md)");
   if (std::filesystem::is_directory(file_, ec))
     throw InputError(file_, 0, "is a directory, not a file", "give the path of the file");

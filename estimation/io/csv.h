@@ -89,6 +89,11 @@ class CsvReader {
 };
 
 /// Enforces strictly increasing timestamps down a file (sorted, no duplicates).
+/// Whether `file` exists, where a link that does not resolve (its target missing, or a loop)
+/// is not "absent" but an InputError naming it: a stream behind a broken link would otherwise
+/// be read as a powered-down sensor.
+bool ExistsUnlessABrokenLink(const std::filesystem::path& file);
+
 class IncreasingTimestamps {
  public:
   /// `seconds_in_file`: the file holds seconds (TUM), so messages quote them as seconds with 9

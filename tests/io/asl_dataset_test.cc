@@ -287,6 +287,23 @@ TEST(AslDataset, BlindedAndPoweredDownStreams) {
   EXPECT_EQ(free_fall.sensors.gravity_T, Eigen::Vector3d::Zero());
 }
 
+TEST(AslDataset, AStreamBehindABrokenLinkIsNotTakenAsMissing) {
+  // A missing stream is a blinded sensor; a link to nowhere (or a loop) is a mistake to name.
+  const auto dir = dualspec::testing::ScratchDir("asl");
+  WriteText(dir / "sensors.yaml", kSensorsYaml);
+  WriteText(dir / "imu0" / "data.csv", std::string(kImuHeader) + "\n");
+  std::filesystem::create_directories(dir / "vo1");
+  std::filesystem::create_symlink(dir / "elsewhere.csv", dir / "vo1" / "data.csv");
+  EXPECT_CONTAINS(ErrorMessage([&] { ReadAslDataset(dir); }),
+                  (dir / "vo1" / "data.csv").string() + ": a link that does not resolve (to '" +
+                      (dir / "elsewhere.csv").string() + "'");
+  std::filesystem::remove(dir / "vo1" / "data.csv");
+  std::filesystem::create_symlink(dir / "vo1" / "data.csv", dir / "vo1" / "data.csv");  // a loop
+  EXPECT_CONTAINS(ErrorMessage([&] { ReadAslDataset(dir); }), "a link that does not resolve");
+  std::filesystem::remove(dir / "vo1" / "data.csv");
+  EXPECT_TRUE(ReadAslDataset(dir).vo[1].empty());  // absent: a blinded sensor, as before
+}
+
 TEST(AslDataset, QuaternionSlightlyOffUnitIsNormalised) {
   const auto dir = dualspec::testing::ScratchDir("asl");
   WriteText(dir / "vo.csv", std::string(kVoHeader) + "\n1,0,0,0,1.0005,0,0,0\n");
