@@ -14,6 +14,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <optional>
 #include <sstream>
 #include <system_error>
 
@@ -86,6 +87,25 @@ uint32_t BigEndian(const std::vector<uchar>& b, size_t at, int bytes) {
   return v;
 }
 
+bool IsJpeg(const std::vector<uchar>& b) { return b.size() >= 4 && b[0] == 0xFF && b[1] == 0xD8; }
+
+/// Position of a JPEG's first marker (after SOI) for which `wanted(marker)` holds, walking the
+/// segments by their lengths: b.size() when the buffer ends first, nullopt when the walk meets
+/// bytes that are not a marker.
+template <class Wanted>
+std::optional<size_t> FindJpegMarker(const std::vector<uchar>& b, Wanted wanted) {
+  for (size_t at = 2; at + 4 <= b.size();) {
+    if (b[at] != 0xFF) return std::nullopt;
+    if (b[at + 1] == 0xFF) {  // fill bytes before a marker
+      ++at;
+      continue;
+    }
+    if (wanted(b[at + 1])) return at;
+    at += 2 + BigEndian(b, at + 2, 2);
+  }
+  return b.size();
+}
+
 /// Width and height from the header of a PNG, JPEG or binary PNM file; false when the format is
 /// another (TIFF: OpenCV's own limit applies) or the header is cut short.
 bool HeaderImageSize(const std::vector<uchar>& b, int64_t* width, int64_t* height) {
@@ -95,25 +115,14 @@ bool HeaderImageSize(const std::vector<uchar>& b, int64_t* width, int64_t* heigh
     *height = BigEndian(b, 20, 4);
     return true;
   }
-  if (b.size() >= 4 && b[0] == 0xFF && b[1] == 0xD8) {  // JPEG: walk the markers to a SOFn
-    for (size_t at = 2; at + 9 < b.size();) {
-      if (b[at] != 0xFF) return false;
-      if (b[at + 1] == 0xFF) {  // fill bytes before a marker
-        ++at;
-        continue;
-      }
-      const uchar marker = b[at + 1];
-      const uint32_t length = BigEndian(b, at + 2, 2);
-      const bool sof =
-          marker >= 0xC0 && marker <= 0xCF && marker != 0xC4 && marker != 0xC8 && marker != 0xCC;
-      if (sof) {
-        *height = BigEndian(b, at + 5, 2);
-        *width = BigEndian(b, at + 7, 2);
-        return true;
-      }
-      at += 2 + length;
-    }
-    return false;
+  if (IsJpeg(b)) {
+    const std::optional<size_t> sof = FindJpegMarker(b, [](uchar marker) {
+      return marker >= 0xC0 && marker <= 0xCF && marker != 0xC4 && marker != 0xC8 && marker != 0xCC;
+    });
+    if (!sof || *sof + 9 > b.size()) return false;
+    *height = BigEndian(b, *sof + 5, 2);
+    *width = BigEndian(b, *sof + 7, 2);
+    return true;
   }
   if (b.size() >= 2 && b[0] == 'P' && b[1] >= '1' && b[1] <= '6') {  // PNM: "P5 <w> <h> ..."
     std::string header(b.begin(),
@@ -144,22 +153,11 @@ bool HeaderImageSize(const std::vector<uchar>& b, int64_t* width, int64_t* heigh
 /// data. OpenCV decodes it anyway, with the missing rows grey, and the board is then "not found"
 /// rather than the file named as damaged.
 bool TruncatedJpeg(const std::vector<uchar>& b) {
-  if (b.size() < 4 || b[0] != 0xFF || b[1] != 0xD8) return false;
-  size_t scan = std::string::npos;  // first SOS, found by walking the markers
-  for (size_t at = 2; at + 4 <= b.size();) {
-    if (b[at] != 0xFF) return false;  // not a marker: leave it to the decoder
-    if (b[at + 1] == 0xFF) {
-      ++at;
-      continue;
-    }
-    if (b[at + 1] == 0xDA) {
-      scan = at;
-      break;
-    }
-    at += 2 + BigEndian(b, at + 2, 2);
-  }
-  if (scan == std::string::npos) return true;  // ends before any scan data
-  for (size_t at = b.size() - 1; at > scan + 1; --at)
+  if (!IsJpeg(b)) return false;
+  const std::optional<size_t> scan = FindJpegMarker(b, [](uchar marker) { return marker == 0xDA; });
+  if (!scan) return false;             // not a marker structure: left to the decoder
+  if (*scan >= b.size()) return true;  // ends before any scan data
+  for (size_t at = b.size() - 1; at > *scan + 1; --at)
     if (b[at - 1] == 0xFF && b[at] == 0xD9) return false;
   return true;
 }
