@@ -6,6 +6,7 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <utility>
 
 #include "estimation/io/csv.h"
 #include "estimation/io/csv_geometry.h"
@@ -310,13 +311,19 @@ void WriteSensorsConfig(const std::filesystem::path& file, const SensorsConfig& 
 
 namespace {
 
+/// The upper median of a non-empty list (the checks below vote with it: outliers do not move it).
+template <class T>
+T Median(std::vector<T> values) {
+  std::nth_element(values.begin(), values.begin() + values.size() / 2, values.end());
+  return values[values.size() / 2];
+}
+
 // The median, not the mean: dropouts and jitter do not move it. 0 with fewer than 2 samples.
 int64_t MedianImuIntervalNs(const std::vector<ImuSample>& imu) {
   if (imu.size() < 2) return 0;
   std::vector<int64_t> intervals(imu.size() - 1);
   for (size_t k = 1; k < imu.size(); ++k) intervals[k - 1] = imu[k].t_ns - imu[k - 1].t_ns;
-  std::nth_element(intervals.begin(), intervals.begin() + intervals.size() / 2, intervals.end());
-  return intervals[intervals.size() / 2];
+  return Median(std::move(intervals));
 }
 
 // Timestamps in another unit (µs, ms, s) pass every per-row check and make the IMU look like
@@ -598,11 +605,7 @@ void CheckGravityAgainstImu(const AslDataset& dataset, const std::filesystem::pa
   }
   const size_t n = force[0].size();
   if (n < static_cast<size_t>(kMinGravityCheckRows) || last_ns - first_ns < 10'000'000'000) return;
-  Eigen::Vector3d median;
-  for (int k = 0; k < 3; ++k) {
-    std::nth_element(force[k].begin(), force[k].begin() + n / 2, force[k].end());
-    median[k] = force[k][n / 2];
-  }
+  const Eigen::Vector3d median(Median(force[0]), Median(force[1]), Median(force[2]));
   const Eigen::Vector3d& g = dataset.sensors.gravity_T;
   if ((median + g).norm() <= kMaxGravityMismatch) return;
   const auto vec = [](const Eigen::Vector3d& v) {
@@ -656,17 +659,13 @@ std::string GroundTruthRotationWarning(const AslDataset& dataset) {
   }
   const size_t n = rate.size();
   if (n < 10) return "";
-  const auto median = [](std::vector<double> v) {
-    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-    return v[v.size() / 2];
-  };
   // A gyro bias is a constant error: its median is removed first (a turn-on bias of 0.05 rad/s
   // left 0.0007 rad/s on the simulator's flight, a swapped quaternion 0.034).
-  const Eigen::Vector3d bias(median(error[0]), median(error[1]), median(error[2]));
+  const Eigen::Vector3d bias(Median(error[0]), Median(error[1]), Median(error[2]));
   std::vector<double> residual(n);
   for (size_t w = 0; w < n; ++w)
     residual[w] = (Eigen::Vector3d(error[0][w], error[1][w], error[2][w]) - bias).norm();
-  const double median_residual = median(residual), median_rate = median(rate);
+  const double median_residual = Median(residual), median_rate = Median(rate);
   if (median_residual <= kMaxGroundTruthRateMismatch || median_residual <= 0.5 * median_rate)
     return "";
   return "the ground truth's attitude does not follow the gyro: over " + std::to_string(n) +
