@@ -194,16 +194,17 @@ struct BothFigures {
   Figures thesis;
 };
 
-BothFigures RunSeeds(RendezvousScenario scenario, int seeds) {
+BothFigures RunSeeds(RendezvousScenario scenario, int seeds,
+                     const EkfRunOptions& options = EkfRunOptions(), const char* label = "") {
   BothFigures out;
   for (int seed = 1; seed <= seeds; ++seed) {
     const SimulatedRendezvous sim = SimulateRendezvous(scenario, seed);
-    Accumulate(sim, RunFilter(sim, FilterVariant::kStandard), &out.standard);
-    Accumulate(sim, RunFilter(sim, FilterVariant::kThesis), &out.thesis);
+    Accumulate(sim, RunFilter(sim, FilterVariant::kStandard, options), &out.standard);
+    Accumulate(sim, RunFilter(sim, FilterVariant::kThesis, options), &out.thesis);
   }
   Finalize(&out.standard);
   Finalize(&out.thesis);
-  const std::string name = ScenarioName(scenario);
+  const std::string name = ScenarioName(scenario) + label;
   Print(name.c_str(), "standard", out.standard);
   Print(name.c_str(), "thesis", out.thesis);
   return out;
@@ -230,6 +231,28 @@ TEST(RendezvousAcceptance, NominalAccuracyAndNeesOverSeeds) {
   EXPECT_LT(f.standard.nees_position, band3.second);
   EXPECT_GT(f.standard.nees_attitude, band3.first);
   EXPECT_LT(f.standard.nees_attitude, band3.second);
+}
+
+TEST(RendezvousAcceptance, NominalAndWashoutInitialisedFromGroundTruthAsTheThesisDid) {
+  // The issue allows initialisation from ground truth with a flag, as the thesis did. That takes
+  // away the first row's error (one row at 4 m: 4.6 cm per axis for the first seconds), which is
+  // the part of the nominal figure above 0.03 m; the rest of the run is the same filter. The
+  // biases start at the truth with the loose prior sigmas (0.01 rad/s, 0.1 m/s^2); starting
+  // them at zero instead changes no figure by more than 0.0002 m (measured): the static start
+  // estimates them within the first seconds.
+  EkfRunOptions options;
+  options.init = InitMode::kGroundTruth;
+  const BothFigures nominal =
+      RunSeeds(RendezvousScenario::kNominal, kNeesSeeds, options, " (gt init)");
+  EXPECT_LE(nominal.standard.ate_position_m, 0.03);  // achieved 0.0276 (seeds 1-20)
+  EXPECT_LT(nominal.standard.ate_rotation_deg, 0.5);
+  const auto band15 = metrics::MeanChiSquareBand(15, kNeesSeeds);
+  EXPECT_GT(nominal.standard.nees_full, band15.first);
+  EXPECT_LT(nominal.standard.nees_full, band15.second);
+  const BothFigures washout = RunSeeds(RendezvousScenario::kWashout, kSeeds, options, " (gt init)");
+  EXPECT_LE(washout.standard.ate_position_m, 0.05);  // achieved 0.0416
+  EXPECT_GT(washout.standard.nees_full, band15.first);
+  EXPECT_LT(washout.standard.nees_full, band15.second);
 }
 
 TEST(RendezvousAcceptance, Washout) {
