@@ -21,7 +21,9 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
+#include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
+#include <stdexcept>
 
 #include "estimation/models/geometry/eigen_types.h"
 #include "estimation/models/geometry/se3.h"
@@ -35,11 +37,30 @@ inline constexpr int kPoseTangentSize = 6;
 inline constexpr int kSpeedBiasSize = 9;
 
 /// Square-root information of a covariance: W with W^T W = covariance^-1 (W = L^-1 for
-/// covariance = L L^T). The covariance must be symmetric positive definite.
+/// covariance = L L^T). Throws std::invalid_argument on a covariance that is not finite or has a
+/// non-positive variance. A (numerically) singular one, where some variable is fixed by the others
+/// to within 1e-6 of its own sigma, gets the inverse of its correlation matrix with the
+/// eigenvalues floored at 1e-12 instead of a garbage L^-1 (huge or unfinished): a direction that
+/// the covariance says is exact is then weighted 1e6 times its sigma, stiff but finite. The
+/// smoothers' graph avoids such factors (smoother_graph.h); this is the safety net.
 template <int N>
 Eigen::Matrix<double, N, N> SqrtInformation(const Eigen::Matrix<double, N, N>& covariance) {
-  const Eigen::LLT<Eigen::Matrix<double, N, N>> llt(covariance);
-  return llt.matrixL().solve(Eigen::Matrix<double, N, N>::Identity());
+  using Matrix = Eigen::Matrix<double, N, N>;
+  using Vector = Eigen::Matrix<double, N, 1>;
+  if (!covariance.allFinite() || !(covariance.diagonal().array() > 0.0).all())
+    throw std::invalid_argument("a residual's covariance is not finite or not positive");
+  const Eigen::LLT<Matrix> llt(covariance);
+  if (llt.info() == Eigen::Success) {
+    // L_ii / sigma_i: the sigma of variable i given the ones before it, over its own sigma.
+    const Vector conditional =
+        llt.matrixLLT().diagonal().cwiseQuotient(covariance.diagonal().cwiseSqrt());
+    if (conditional.minCoeff() > 1e-6) return llt.matrixL().solve(Matrix::Identity());
+  }
+  const Vector inv_sigma = covariance.diagonal().cwiseSqrt().cwiseInverse();
+  const Matrix correlation = inv_sigma.asDiagonal() * covariance * inv_sigma.asDiagonal();
+  const Eigen::SelfAdjointEigenSolver<Matrix> eig(0.5 * (correlation + correlation.transpose()));
+  const Vector inv_sqrt = eig.eigenvalues().cwiseMax(1e-12).cwiseSqrt().cwiseInverse();
+  return inv_sqrt.asDiagonal() * eig.eigenvectors().transpose() * inv_sigma.asDiagonal();
 }
 
 // Views of the parameter blocks.

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <limits>
 #include <sstream>
 #include <utility>
@@ -19,6 +20,13 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 bool IsPositiveFinite(double x) { return std::isfinite(x) && x > 0.0; }
 
 // Index of the IMU sample nearest to t_ns (imu non-empty, sorted).
+// Over one IMU interval the preintegrated position error is exactly half the interval times the
+// velocity error (the same two samples' noise drives both): the factor's covariance is singular.
+// Two intervals give a full-rank one.
+constexpr size_t kMinImuIntervalsPerFactor = 2;
+// VoPoseResidual's constant-rate step from the node's sample holds over ~50 ms (docs/smoother.md).
+constexpr int64_t kMaxRowToNodeNs = 50'000'000;
+
 size_t NearestImu(const std::vector<ImuSample>& imu, int64_t t_ns) {
   const auto it = std::lower_bound(imu.begin(), imu.end(), t_ns,
                                    [](const ImuSample& s, int64_t t) { return s.t_ns < t; });
@@ -117,8 +125,13 @@ SmootherGraph BuildGraph(const io::AslDataset& dataset, int64_t t_start_ns,
       static_cast<int64_t>(std::llround(options.min_node_separation_s * 1e9));
   const int64_t max_gap_ns = static_cast<int64_t>(std::llround(options.max_node_interval_s * 1e9));
 
-  // Nodes at VO rows.
+  // Nodes at VO rows; the first state's node comes first, so that rows just after it share it.
+  // Consecutive nodes are at least kMinImuIntervalsPerFactor IMU intervals apart, and a row is
+  // at most `reach` from its node's sample (VoPoseResidual steps the node to the row's instant
+  // with the rates of that one sample).
+  const int64_t reach_ns = std::max(min_sep_ns, kMaxRowToNodeNs);
   std::vector<size_t> vo_nodes;
+  if (first < imu.size()) vo_nodes.push_back(first);
   std::vector<int> row_node(g.rows.size(), -1);
   for (size_t r = 0; r < g.rows.size(); ++r) {
     VoRow& row = g.rows[r];
@@ -136,25 +149,54 @@ SmootherGraph BuildGraph(const io::AslDataset& dataset, int64_t t_start_ns,
       row.status = filter::VoStatus::kRejectedInvalid;
       continue;
     }
-    row.status = filter::VoStatus::kAccepted;
-    const size_t n = std::max(first, NearestImu(imu, m.t_ns));
-    if (!vo_nodes.empty() &&
-        (n <= vo_nodes.back() || m.t_ns - imu[vo_nodes.back()].t_ns <= min_sep_ns)) {
-      row_node[r] = static_cast<int>(vo_nodes.size()) - 1;
+    size_t n = std::max(first, NearestImu(imu, m.t_ns));
+    const size_t prev = vo_nodes.back();
+    const int last_node = static_cast<int>(vo_nodes.size()) - 1;
+    if (n <= prev || m.t_ns - imu[prev].t_ns <= min_sep_ns) {
+      row.status = filter::VoStatus::kAccepted;
+      row_node[r] = last_node;
       continue;
     }
+    if (n < prev + kMinImuIntervalsPerFactor) {
+      // The row's sample follows the previous node's directly: only after an IMU gap (the merge
+      // distance covers it otherwise). One sample later, if the row reaches it; else the previous
+      // node.
+      n = prev + kMinImuIntervalsPerFactor;
+      if (n >= imu.size() || imu[n].t_ns - m.t_ns > reach_ns) {
+        if (m.t_ns - imu[prev].t_ns <= reach_ns) {
+          row.status = filter::VoStatus::kAccepted;
+          row_node[r] = last_node;
+        } else {
+          row.status = filter::VoStatus::kNoImu;  // inside an IMU gap
+        }
+        continue;
+      }
+    }
+    if (std::llabs(m.t_ns - imu[n].t_ns) > reach_ns) {
+      row.status = filter::VoStatus::kNoImu;  // inside an IMU gap: no sample near its instant
+      continue;
+    }
+    row.status = filter::VoStatus::kAccepted;
     vo_nodes.push_back(n);
-    row_node[r] = static_cast<int>(vo_nodes.size()) - 1;
+    row_node[r] = last_node + 1;
   }
   if (first >= imu.size()) return g;
+  // The last node is the last sample. A VO node fewer intervals before it than a factor needs
+  // moves there when its rows still reach it (they are then up to `reach` before their node).
+  const size_t last_sample = imu.size() - 1;
+  if (vo_nodes.size() > 1 && last_sample > vo_nodes.back() &&
+      last_sample < vo_nodes.back() + kMinImuIntervalsPerFactor) {
+    bool rows_reach = true;
+    for (size_t r = 0; r < g.rows.size(); ++r)
+      if (row_node[r] == static_cast<int>(vo_nodes.size()) - 1)
+        rows_reach = rows_reach && imu[last_sample].t_ns - g.rows[r].row.t_ns <= reach_ns;
+    if (rows_reach) vo_nodes.back() = last_sample;
+  }
 
-  // All nodes: the first sample, the VO nodes, and fill-ins where the gap is too long, up to the
-  // last sample.
-  std::vector<size_t> anchors;
-  anchors.push_back(first);
-  for (size_t n : vo_nodes)
-    if (n > anchors.back()) anchors.push_back(n);
-  if (imu.size() - 1 > anchors.back()) anchors.push_back(imu.size() - 1);
+  // All nodes: the VO nodes (the first state's included), and fill-ins where the gap is too
+  // long, up to the last sample.
+  std::vector<size_t> anchors = vo_nodes;
+  if (last_sample > anchors.back()) anchors.push_back(last_sample);
   g.node_imu.push_back(anchors[0]);
   for (size_t a = 1; a < anchors.size(); ++a) {
     const size_t from = anchors[a - 1];
@@ -165,7 +207,8 @@ SmootherGraph BuildGraph(const io::AslDataset& dataset, int64_t t_start_ns,
     for (int e = 1; e <= extra; ++e) {
       const int64_t t = imu[from].t_ns + gap * e / (extra + 1);
       const size_t n = NearestImu(imu, t);
-      if (n > g.node_imu.back() && n < to) g.node_imu.push_back(n);
+      if (n >= g.node_imu.back() + kMinImuIntervalsPerFactor && n + kMinImuIntervalsPerFactor <= to)
+        g.node_imu.push_back(n);
     }
     g.node_imu.push_back(to);
   }

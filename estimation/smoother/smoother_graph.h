@@ -7,7 +7,8 @@
 // `min_node_separation_s` to the previous node share it, and extra nodes every
 // `max_node_interval_s` where no VO arrives (blind periods are reconstructed from the IMU alone).
 // A VO row's residual brings its node to the row's own instant (VoPoseResidual), so nothing is
-// interpolated and consecutive nodes are at least one IMU period apart.
+// interpolated. Consecutive nodes are at least two IMU intervals apart (over one, the IMU factor's
+// covariance is singular) and a row is at most 50 ms from its node (docs/smoother.md, "Nodes").
 #pragma once
 
 #include <Eigen/Core>

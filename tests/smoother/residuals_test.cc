@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <limits>
 #include <memory>
 #include <random>
 #include <vector>
@@ -406,6 +407,47 @@ TEST(PriorResiduals, ZeroAtThePriorWhitenedAndJacobiansMatch) {
   double x = 0.05;
   EXPECT_NEAR(Evaluate<1>(*scalar, {&x})[0], 0.4, 1e-12);
   ExpectJacobiansMatchFiniteDifferences(*scalar, {nullptr}, {&x}, 1e-7);
+}
+
+TEST(SqrtInformation, CholeskyWhenRegularAndFiniteWhenSingular) {
+  // Regular: W = L^-1, so W Sigma W^T = I.
+  PreintegratedImu pim(Params(), ImuBias());
+  ImuSample a, b, c;
+  a.t_ns = 0;
+  b.t_ns = 5000000;
+  c.t_ns = 10000000;
+  a.gyro = b.gyro = c.gyro = Eigen::Vector3d(0.1, -0.2, 0.3);
+  a.accel = b.accel = c.accel = Eigen::Vector3d(0.2, 0.1, 9.8);
+  ASSERT_TRUE(pim.Add(a));
+  ASSERT_TRUE(pim.Add(b));
+  // One interval: the position error is half the interval times the velocity error, exactly, so
+  // the covariance has rank 6 (smoother_graph.h never builds such a factor; this is the net).
+  const Matrix9d one = pim.Covariance();
+  ASSERT_TRUE(pim.Add(c));
+  const Matrix9d two = pim.Covariance();
+  const Matrix9d W2 = SqrtInformation<9>(two);
+  EXPECT_LT((W2 * two * W2.transpose() - Matrix9d::Identity()).norm(), 1e-9);
+  const Eigen::LLT<Matrix9d> llt(two);
+  EXPECT_LT((W2 - llt.matrixL().solve(Matrix9d::Identity())).norm(), 1e-12 * W2.norm());
+
+  const Matrix9d W1 = SqrtInformation<9>(one);
+  ASSERT_TRUE(W1.allFinite());
+  // Unit in the six directions the covariance spans, ~0 in the three it says are exact.
+  const Matrix9d whitened = W1 * one * W1.transpose();
+  const Eigen::Matrix<double, 9, 1> ev =
+      Eigen::SelfAdjointEigenSolver<Matrix9d>(0.5 * (whitened + whitened.transpose()))
+          .eigenvalues();
+  for (int k = 0; k < 3; ++k) EXPECT_LT(ev(k), 1e-3) << ev.transpose();
+  for (int k = 3; k < 9; ++k) EXPECT_NEAR(ev(k), 1.0, 1e-6) << ev.transpose();
+  // The exact directions are weighted 1e6 times their sigma: stiff, not 1e16.
+  EXPECT_LT(W1.norm(), 1e7 * W2.norm());
+
+  Matrix9d bad = two;
+  bad(4, 4) = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_THROW(SqrtInformation<9>(bad), std::invalid_argument);
+  bad = two;
+  bad(2, 2) = 0.0;
+  EXPECT_THROW(SqrtInformation<9>(bad), std::invalid_argument);
 }
 
 }  // namespace

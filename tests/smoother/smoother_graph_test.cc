@@ -8,6 +8,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <string>
 
 #include "estimation/filter/ekf_runner.h"
@@ -124,6 +126,75 @@ TEST(SmootherGraph, RowsWithinTheMergeDistanceShareANode) {
     if (g.node_rows[k].empty() || g.node_rows[k - 1].empty()) continue;
     EXPECT_GT(ds.imu[g.node_imu[k]].t_ns - ds.imu[g.node_imu[k - 1]].t_ns, 50 * kMs);
   }
+}
+
+TEST(SmootherGraph, EveryImuFactorSpansTwoIntervalsAtTheEndsAndAcrossAGap) {
+  // Over a single IMU interval the preintegration covariance is singular, which had cost the
+  // batch its sigma.csv ("rank-deficient") and the window its whole output when the last VO row
+  // fell one sample before the end of the log. Three places made such a node pair: a row just
+  // after the first state, the last row one sample before the last sample, and a row just after
+  // an IMU gap (the sample after the gap follows the previous node directly).
+  io::AslDataset ds = ShortDataset(12.0, 5);
+  const int64_t period = ImuPeriodNs(ds);
+  std::vector<ImuSample>& imu = ds.imu;
+  // A 0.3 s IMU gap at 6 s, with a visible row 10 ms before the first sample after it.
+  const int64_t gap_from = imu.front().t_ns + 6000 * kMs, gap_to = gap_from + 300 * kMs;
+  imu.erase(
+      std::remove_if(imu.begin(), imu.end(),
+                     [&](const ImuSample& x) { return x.t_ns > gap_from && x.t_ns < gap_to; }),
+      imu.end());
+  std::vector<io::VoMeasurement>& vis = ds.vo[0];
+  auto near = [&](int64_t t) {
+    return *std::min_element(vis.begin(), vis.end(), [&](const auto& a, const auto& b) {
+      return std::llabs(a.t_ns - t) < std::llabs(b.t_ns - t);
+    });
+  };
+  io::VoMeasurement after_gap = near(gap_to);
+  after_gap.t_ns = gap_to - 10 * kMs;
+  // The IMU ends one sample after the last row's nearest sample.
+  const int64_t last_row = std::max(ds.vo[0].back().t_ns, ds.vo[1].back().t_ns);
+  while (imu.size() > 2 && imu[imu.size() - 2].t_ns > last_row + period / 2) imu.pop_back();
+  // A row one sample after the first state.
+  const size_t first = 40;
+  io::VoMeasurement after_start = near(imu[first].t_ns);
+  after_start.t_ns = imu[first + 1].t_ns;
+  vis.push_back(after_gap);
+  vis.push_back(after_start);
+  std::sort(vis.begin(), vis.end(),
+            [](const io::VoMeasurement& a, const io::VoMeasurement& b) { return a.t_ns < b.t_ns; });
+
+  const SmootherGraph g = BuildGraph(ds, imu[first].t_ns, SmootherOptions());
+  EXPECT_EQ(g.node_imu.front(), first);
+  EXPECT_EQ(g.node_imu.back(), imu.size() - 1);
+  for (size_t k = 1; k < g.node_imu.size(); ++k)
+    EXPECT_GE(g.node_imu[k], g.node_imu[k - 1] + 2) << "nodes " << k - 1 << ", " << k;
+  // Every row after the start is on a node within 50 ms of it, except one inside the gap (more
+  // than 50 ms from every sample), which has no IMU to place it by.
+  int accepted = 0, in_gap = 0;
+  for (const VoRow& row : g.rows) {
+    if (row.status == filter::VoStatus::kBeforeInit) continue;
+    const bool inside_gap = row.row.t_ns > gap_from + 50 * kMs && row.row.t_ns < gap_to - 50 * kMs;
+    if (inside_gap) {
+      EXPECT_EQ(row.status, filter::VoStatus::kNoImu);
+      ++in_gap;
+      continue;
+    }
+    EXPECT_EQ(row.status, filter::VoStatus::kAccepted) << "row at " << row.row.t_ns;
+    ++accepted;
+    ASSERT_GE(row.node, 0);
+    EXPECT_LE(std::llabs(row.row.t_ns - imu[g.node_imu[row.node]].t_ns), 50 * kMs);
+  }
+  EXPECT_GT(accepted, 20);
+  std::printf("rows on nodes %d, inside the gap %d\n", accepted, in_gap);
+
+  // Both smoothers give every node a finite marginal covariance.
+  const filter::EkfRunResult ekf = filter::RunEkf(ds, filter::EkfRunOptions());
+  const SmootherResult batch = RunBatchSmoother(ds, ekf, SmootherOptions());
+  ASSERT_EQ(batch.node_covariances.size(), batch.nodes.size());
+  for (const Matrix15d& P : batch.node_covariances) EXPECT_TRUE(P.allFinite());
+  const SmootherResult window = RunWindowSmoother(ds, ekf, SmootherOptions());
+  ASSERT_EQ(window.node_covariances.size(), window.nodes.size());
+  for (const Matrix15d& P : window.node_covariances) EXPECT_TRUE(P.allFinite());
 }
 
 TEST(SmootherGraph, RowsOfACameraWithoutSensorsSectionAreInvalid) {
