@@ -90,9 +90,12 @@ int Run() {
     return UsageError("--format must be kalibr or opencv");
   if (!(FLAGS_min_coverage >= 0.0 && FLAGS_min_coverage <= 1.0))
     return UsageError("--min_coverage must be in [0, 1]");
-  if (!(FLAGS_robust_loss_px > 0.0)) return UsageError("--robust_loss_px must be positive");
-  if (!(FLAGS_outlier_k >= 0.0)) return UsageError("--outlier_k must be >= 0");
-  if (!(FLAGS_uncertainty_range_m > 0.0)) return UsageError("--uncertainty_range_m must be > 0");
+  for (const std::string& problem :
+       {FlagOutsideRange("robust_loss_px", FLAGS_robust_loss_px, 1e-3, 1e3, "px"),
+        // Below ~1 sigma the rejection takes most good corners and blames the images.
+        FlagOutsideRange("outlier_k", FLAGS_outlier_k, 1.0, 1e3, "", /*zero_allowed=*/true),
+        FlagOutsideRange("uncertainty_range_m", FLAGS_uncertainty_range_m, 1e-3, 1e4, "m")})
+    if (!problem.empty()) return UsageError(problem);
   calib::ImageSetDetectionOptions detection;
   if (!ParsePolarity(FLAGS_thermal_polarity, &detection.camera[1].polarity))
     return UsageError("--thermal_polarity must be auto, normal or inverted");

@@ -1,6 +1,9 @@
 #include "apps/common_flags.h"
 
+#include <cmath>
 #include <string>
+
+#include "estimation/io/numbers.h"
 
 DEFINE_string(out, "", "output folder (created; files in it are written atomically)");
 DEFINE_string(dataset, "", "dataset folder in the ASL/EuRoC layout (docs/formats.md)");
@@ -38,6 +41,16 @@ std::string EkfOptionsFromFlags(filter::EkfRunOptions* options) {
     return "unknown --static_init '" + FLAGS_static_init + "' (auto or off)";
   }
   return "";
+}
+
+std::string FlagOutsideRange(const char* name, double value, double lo, double hi, const char* unit,
+                             bool zero_allowed) {
+  if (zero_allowed && value == 0.0) return "";
+  if (std::isfinite(value) && value >= lo && value <= hi) return "";
+  std::string range = io::FormatDouble(lo) + " to " + io::FormatDouble(hi);
+  if (*unit != '\0') range += std::string(" ") + unit;
+  return std::string("--") + name + " must be " + (zero_allowed ? "0 or " : "") + range + " (got " +
+         io::FormatDouble(value) + ")";
 }
 
 }  // namespace dualspec::app

@@ -21,4 +21,10 @@ namespace dualspec::app {
 /// what is wrong with them, or "".
 std::string EkfOptionsFromFlags(filter::EkfRunOptions* options);
 
+/// "" when `value` is in [lo, hi] (or is 0 and `zero_allowed`), else "--<name> must be ..." with
+/// the range and the value given: a flag far outside what it can mean (inf, 1e308, 1e-300) is
+/// refused before any work, instead of failing later with a message that blames the data.
+std::string FlagOutsideRange(const char* name, double value, double lo, double hi, const char* unit,
+                             bool zero_allowed = false);
+
 }  // namespace dualspec::app

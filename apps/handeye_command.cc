@@ -66,12 +66,15 @@ int Run() {
     return UsageError("--setup must be eye_in_hand or eye_to_hand, not '" + FLAGS_setup + "'");
   if (!calib::ParseRobustLoss(FLAGS_robust_loss, &options.robust_loss))
     return UsageError("--robust_loss must be huber, cauchy or none");
-  if (!(FLAGS_robust_loss_px > 0)) return UsageError("--robust_loss_px must be positive");
-  if (!(FLAGS_handeye_robot_sigma_deg > 0) || !(FLAGS_handeye_robot_sigma_mm > 0))
-    return UsageError("--handeye_robot_sigma_deg and --handeye_robot_sigma_mm must be positive");
+  for (const std::string& problem :
+       {FlagOutsideRange("robust_loss_px", FLAGS_robust_loss_px, 1e-3, 1e3, "px"),
+        FlagOutsideRange("handeye_robot_sigma_deg", FLAGS_handeye_robot_sigma_deg, 1e-6, 10.0,
+                         "deg"),
+        FlagOutsideRange("handeye_robot_sigma_mm", FLAGS_handeye_robot_sigma_mm, 1e-5, 1e3, "mm"),
+        FlagOutsideRange("handeye_min_pair_rotation_deg", FLAGS_handeye_min_pair_rotation_deg, 0.0,
+                         90.0, "deg")})
+    if (!problem.empty()) return UsageError(problem);
   if (!(FLAGS_handeye_max_rms_px >= 0)) return UsageError("--handeye_max_rms_px must be >= 0");
-  if (!(FLAGS_handeye_min_pair_rotation_deg >= 0))
-    return UsageError("--handeye_min_pair_rotation_deg must be >= 0");
   options.robot_rotation_sigma_deg = FLAGS_handeye_robot_sigma_deg;
   options.robot_translation_sigma_mm = FLAGS_handeye_robot_sigma_mm;
   // A robot's accuracy is seldom known; given sigmas are the user's statement and are held.

@@ -15,6 +15,7 @@
 #include "apps/common_flags.h"
 #include "estimation/io/asl_dataset.h"
 #include "estimation/io/numbers.h"
+#include "estimation/io/output_set.h"
 #include "estimation/sim/rendezvous_scenarios.h"
 
 DEFINE_string(scenario, "nominal", "simulated scenario: nominal|washout|dark|power_cycling|static");
@@ -72,8 +73,12 @@ int Run() {
   const std::optional<RendezvousScenario> scenario = ParseScenario(FLAGS_scenario);
   if (!scenario)
     return Usage("unknown --scenario '" + FLAGS_scenario + "' (one of " + ScenarioNameList() + ")");
-  if (!(std::isfinite(FLAGS_duration) && FLAGS_duration >= 0.0))
-    return Usage("--duration must be a number of seconds >= 0 (0 = the scenario's default)");
+  // Under a second a dataset has no VO row for the filter to start from.
+  if (const std::string problem =
+          FlagOutsideRange("duration", FLAGS_duration, 1.0, 1e9, "s (0: the scenario's default)",
+                           /*zero_allowed=*/true);
+      !problem.empty())
+    return Usage(problem);
   ScenarioOptions options;
   options.duration_s = FLAGS_duration;
   if (!ParseVector3(FLAGS_gravity, &options.gravity_T))
@@ -85,23 +90,21 @@ int Run() {
   if (!why.empty()) return Usage(why);
   const fs::path out = FLAGS_out;
   std::error_code ec;
-  const bool existed = fs::exists(out, ec);
-  if (existed && !fs::is_directory(out, ec))
+  if (fs::exists(out, ec) && !fs::is_directory(out, ec))
     return Usage("--out '" + out.string() + "' exists and is not a folder");
   // A user's own dataset (a flight log) is never overwritten by simulated streams.
   const std::string not_simulated = SimulatedSetOutProblem(out.string(), "sim_truth");
   if (!not_simulated.empty()) return Usage(not_simulated);
 
   const SimulatedRendezvous sim = SimulateRendezvous(setup, FLAGS_seed);
-  try {
-    // sim_truth/ first: a run interrupted while writing leaves a folder a re-run may replace.
-    fs::create_directories(out / "sim_truth");
-    io::WriteAslDataset(out, sim.dataset);
-    WriteSimulationTruth(out, sim);
-  } catch (...) {
-    // A folder this run created holds nothing worth keeping when the write failed.
-    if (!existed) fs::remove_all(out, ec);
-    throw;
+  {
+    // All or nothing: an interrupted or failed write (a signal, a full disk) leaves an earlier
+    // dataset in OUT as it was, not new streams beside its old ground truth.
+    io::OutputSet outputs(out, {{"sim_truth", "vo[0-9]+\\.csv|scenario\\.yaml", ""}});
+    fs::create_directories(outputs.dir() / "sim_truth");
+    io::WriteAslDataset(outputs.dir(), sim.dataset);
+    WriteSimulationTruth(outputs.dir(), sim);
+    outputs.Commit();
   }
   PrintSummary(sim, out);
   return kExitOk;

@@ -52,6 +52,10 @@ int Run() {
   calib::HandEyeSimulation sim =
       calib::DefaultHandEyeSimulation(setup, FLAGS_sim_he_poses, FLAGS_seed, thermal_width);
   if (!FLAGS_sim_board.empty()) sim.set.board = io::ReadBoard(FLAGS_sim_board);  // InputError: 2
+  for (const std::string& flag_problem :
+       {FlagOutsideRange("sim_he_robot_sigma_deg", FLAGS_sim_he_robot_sigma_deg, 0.0, 10.0, "deg"),
+        FlagOutsideRange("sim_he_robot_sigma_mm", FLAGS_sim_he_robot_sigma_mm, 0.0, 1e3, "mm")})
+    if (!flag_problem.empty()) return Usage(flag_problem);
   sim.robot_rotation_sigma_deg = FLAGS_sim_he_robot_sigma_deg;
   sim.robot_translation_sigma_mm = FLAGS_sim_he_robot_sigma_mm;
   sim.set.sensors[0].noise_sigma = FLAGS_sim_visible_noise;

@@ -163,6 +163,22 @@ TEST(SimulateCommandTest, BadFlagsExitNonZeroAndWriteNothing) {
       {"simulate --scenario nominal --seed", 64, "--seed needs a value (uint64)"},
       {"simulate --scenario=nominal --gravity=0,0,-1e300 " + out, 64,
        "--gravity must be a gravity"},
+      // Flags far outside what they can mean are refused before any work (they had failed
+      // later, blaming the data or an output file).
+      {"simulate --scenario=nominal --duration=1e-300 " + out, 64,
+       "--duration must be 0 or 1 to 1e+09 s"},
+      {"simulate-handeye --sim_he_robot_sigma_mm=1e308 " + out, 64,
+       "--sim_he_robot_sigma_mm must be 0 to 1000 mm (got 1e+308)"},
+      {"simulate-handeye --sim_he_robot_sigma_deg=inf " + out, 64,
+       "--sim_he_robot_sigma_deg must be 0 to 10 deg (got inf)"},
+      {"handeye --set=nowhere --camchain=none --handeye_robot_sigma_deg=1e-300 " + out, 64,
+       "--handeye_robot_sigma_deg must be 1e-06 to 10 deg"},
+      {"handeye --set=nowhere --camchain=none --handeye_min_pair_rotation_deg=inf " + out, 64,
+       "--handeye_min_pair_rotation_deg must be 0 to 90 deg"},
+      {"calibrate --images=nowhere --outlier_k=1e-300 " + out, 64,
+       "--outlier_k must be 0 or 1 to 1000"},
+      {"calibrate --images=nowhere --uncertainty_range_m=inf " + out, 64,
+       "--uncertainty_range_m must be 0.001 to 10000 m"},
   };
   int k = 0;
   for (const auto& c : cases) {
