@@ -24,6 +24,7 @@
 
 #include "calib/detect/image_set.h"
 #include "calib/dualspec/residuals.h"
+#include "estimation/io/numbers.h"
 #include "estimation/models/camera/camera.h"
 #include "estimation/models/geometry/so3.h"
 
@@ -34,6 +35,10 @@ constexpr int kNumCameras = 2;
 constexpr int kMaxModelParams = PinholeRadtan<double>::kNumParams;
 const char* const kCameraNames[kNumCameras] = {"camera 0 (visible)", "camera 1 (thermal)"};
 constexpr double kPi = 3.14159265358979323846;
+constexpr double kRadToDeg = 180.0 / kPi;
+// Below this spread of board orientations over a camera's views its intrinsics are not observable
+// (any real calibration set turns the board by tens of degrees).
+constexpr double kMinOrientationSpreadDeg = 2.0;
 /// Median of the norm of a 2-D standard Gaussian (Rayleigh median, sqrt(2 ln 2)).
 constexpr double kRayleighMedian = 1.1774100225154747;
 
@@ -432,6 +437,22 @@ class DualProblem {
       if (!std::isfinite(rms)) {
         throw CalibrationInputError(std::string(kCameraNames[c]) +
                                     ": closed-form initialisation failed");
+      }
+      // Views that all hold the board at one orientation (the same image copied under every
+      // stem, a board that never turned) leave the focal length and the principal point
+      // unobservable; the solve would still converge, to wrong values with small sigmas.
+      double widest_deg = 0.0;
+      for (size_t i = 0; i < view_of.size(); ++i)
+        for (size_t j = i + 1; j < view_of.size(); ++j)
+          widest_deg =
+              std::max(widest_deg, kRadToDeg * views_[view_of[i]].T_C_K.rotation().angularDistance(
+                                                   views_[view_of[j]].T_C_K.rotation()));
+      if (widest_deg < kMinOrientationSpreadDeg) {
+        throw CalibrationInputError(
+            std::string(kCameraNames[c]) + ": the board has the same orientation in all " +
+            std::to_string(view_of.size()) + " views (at most " + io::FormatFixed(widest_deg, 2) +
+            " deg apart): the intrinsics are not observable. Take views with the board tilted by "
+            "30-45 degrees about different axes (and check that the images are not copies)");
       }
       if (options_.verbose)
         LOG(INFO) << kCameraNames[c] << ": closed-form initialisation RMS " << rms << " px";

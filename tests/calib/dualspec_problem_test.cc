@@ -393,6 +393,16 @@ TEST(DualspecCalibrationTest, DegenerateInputIsAClearError) {
   std::vector<BoardObservation> duplicate = set.observations;
   duplicate.push_back(set.observations[0]);
   expect_error(duplicate, spec.board, "the stem");
+  // One view copied under every stem (both cameras): the board never turns, so the intrinsics
+  // are unobservable; this had converged to a thermal fx 15% off with a 4% sigma, exit 0.
+  std::vector<BoardObservation> copies = set.observations;
+  for (BoardObservation& obs : copies) {
+    const std::string stem = obs.stem;
+    for (const BoardObservation& first : set.observations)
+      if (first.camera == obs.camera && first.stem == set.observations[0].stem) obs = first;
+    obs.stem = stem;
+  }
+  expect_error(copies, spec.board, "the board has the same orientation in all 6 views");
 }
 
 // sigma honesty: over many seeds, (estimate - truth) / sigma has an RMS near 1 for every
