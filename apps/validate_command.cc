@@ -61,6 +61,10 @@ int Run() {
                 << rate.Warning((std::filesystem::path(FLAGS_dataset) / "sensors.yaml").string())
                 << "\n";
     }
+    for (const std::string& warning : io::EstimateReadinessWarnings(dataset)) {
+      std::cout.flush();
+      std::cerr << "dualspec validate: warning: " << warning << "\n";
+    }
     ++checked;
   }
   if (!FLAGS_camchain.empty()) {

@@ -15,6 +15,7 @@
 #include <thread>
 
 #include "estimation/io/board.h"
+#include "estimation/io/csv.h"
 #include "estimation/io/error.h"
 
 namespace dualspec::calib {
@@ -104,7 +105,14 @@ ImageSet ListImageSet(const std::filesystem::path& set_dir,
   std::map<std::string, ImageSetEntry> by_stem;
   for (int camera = 0; camera < 2; ++camera) {
     const std::filesystem::path folder = set_dir / CameraFolder(camera);
-    if (!std::filesystem::is_directory(folder, error)) continue;
+    if (!std::filesystem::is_directory(folder, error)) {
+      // A file of that name is a wrong layout, not a camera left out.
+      if (io::ExistsUnlessABrokenLink(folder))
+        throw io::InputError(folder, 0, "is a file, not a folder",
+                             std::string("the camera's images go in ") + CameraFolder(camera) +
+                                 "/ (a folder; docs/formats.md)");
+      continue;
+    }
     set.has_folder[camera] = true;
     std::vector<std::filesystem::path> files;
     for (const auto& item : std::filesystem::directory_iterator(folder, error)) {

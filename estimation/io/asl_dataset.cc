@@ -477,6 +477,15 @@ AslDataset ReadAslDataset(const std::filesystem::path& dir) {
   }
   AslDataset dataset;
   dataset.sensors = ReadSensorsConfig(dir / "sensors.yaml");
+  // A file where a stream's folder belongs is a wrong layout, not a powered-down sensor.
+  for (const std::string& stream : {std::string("imu0"), VoKey(0), VoKey(1), CameraKey(0),
+                                    CameraKey(1), std::string(kGroundTruthFolder)}) {
+    const std::filesystem::path folder = dir / stream;
+    if (ExistsUnlessABrokenLink(folder) && !std::filesystem::is_directory(folder, ec)) {
+      throw InputError(folder, 0, "is a file, not a folder",
+                       "the stream's rows go in " + stream + "/data.csv (docs/formats.md)");
+    }
+  }
 
   // Any stream may be missing (spec: a powered-down sensor), imu0 too; but a folder with
   // sensors.yaml and no stream at all is more likely a wrong path than a dataset.
@@ -551,6 +560,34 @@ void WriteAslDataset(const std::filesystem::path& dir, const AslDataset& dataset
 
   for (CsvWriter& writer : csv) writer.Commit();
   for (YamlWriter& writer : yaml) writer.Commit();
+}
+
+std::vector<std::string> EstimateReadinessWarnings(const AslDataset& dataset) {
+  std::vector<std::string> warnings;
+  const std::vector<ImuSample>& imu = dataset.imu;
+  if (imu.size() < 3) {
+    warnings.push_back("imu0 has " + std::to_string(imu.size()) +
+                       " rows: estimate needs the IMU (the window and batch smoothers at least 3 "
+                       "rows)");
+  }
+  size_t rows = 0, inside = 0;
+  for (const std::vector<VoMeasurement>& stream : dataset.vo) {
+    rows += stream.size();
+    if (imu.empty()) continue;
+    for (const VoMeasurement& m : stream)
+      inside += m.t_ns >= imu.front().t_ns && m.t_ns <= imu.back().t_ns;
+  }
+  if (rows == 0) {
+    warnings.push_back(
+        "no VO rows (vo0, vo1): estimate can start only from ground truth (--init groundtruth)");
+  } else if (!imu.empty() && inside == 0) {
+    warnings.push_back("none of the " + std::to_string(rows) +
+                       " VO rows lies within imu0's time span (" +
+                       FormatNanosecondsAsSeconds(imu.front().t_ns) + " s to " +
+                       FormatNanosecondsAsSeconds(imu.back().t_ns) +
+                       " s): estimate cannot start; are the streams stamped by one clock?");
+  }
+  return warnings;
 }
 
 ImuRateCheck CheckImuRate(const AslDataset& dataset) {

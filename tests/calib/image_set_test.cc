@@ -87,6 +87,15 @@ TEST(ImageSet, BadSetsThrowInputErrors) {
             std::string::npos)
       << message();
   std::filesystem::remove_all(dir / "Visible");
+  // A file where a camera's folder belongs: a wrong layout, not a camera left out (it had
+  // calibrated the other camera alone, exit 0).
+  Touch(dir / "thermal" / "a.png");
+  { std::ofstream(dir / "visible") << "x\n"; }
+  EXPECT_NE(message().find((dir / "visible").string() + ": is a file, not a folder"),
+            std::string::npos)
+      << message();
+  std::filesystem::remove(dir / "visible");
+  std::filesystem::remove_all(dir / "thermal");
   // Folders without images: what they hold instead is named.
   Touch(dir / "visible" / "readme.txt");
   Touch(dir / "visible" / "sub" / "a.png");

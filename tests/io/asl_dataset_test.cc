@@ -304,6 +304,23 @@ TEST(AslDataset, AStreamBehindABrokenLinkIsNotTakenAsMissing) {
   EXPECT_TRUE(ReadAslDataset(dir).vo[1].empty());  // absent: a blinded sensor, as before
 }
 
+TEST(AslDataset, AFileWhereAStreamFolderBelongsIsAnError) {
+  // A wrong layout, not a powered-down sensor (it had been read as an empty stream, exit 0).
+  const auto dir = dualspec::testing::ScratchDir("asl_file_stream");
+  WriteText(dir / "sensors.yaml", kSensorsYaml);
+  WriteText(dir / "imu0" / "data.csv", std::string(kImuHeader) + "\n");
+  for (const char* stream : {"vo0", "cam1", "state_groundtruth_estimate0"}) {
+    WriteText(dir / stream, "x\n");
+    EXPECT_CONTAINS(ErrorMessage([&] { ReadAslDataset(dir); }),
+                    (dir / stream).string() + ": is a file, not a folder");
+    std::filesystem::remove(dir / stream);
+  }
+  std::filesystem::create_symlink(dir / "nowhere", dir / "vo0");  // a link to nowhere: named so
+  EXPECT_CONTAINS(ErrorMessage([&] { ReadAslDataset(dir); }), "a link that does not resolve");
+  std::filesystem::remove(dir / "vo0");
+  EXPECT_TRUE(ReadAslDataset(dir).vo[0].empty());
+}
+
 TEST(AslDataset, QuaternionSlightlyOffUnitIsNormalised) {
   const auto dir = dualspec::testing::ScratchDir("asl");
   WriteText(dir / "vo.csv", std::string(kVoHeader) + "\n1,0,0,0,1.0005,0,0,0\n");
@@ -672,4 +689,29 @@ TEST(ImuRate, EstimatorsTakeTheMeasuredRateOnlyOnAMismatch) {
 }
 
 }  // namespace
+
+TEST(AslDataset, ReadinessWarningsSayWhyEstimateWouldRefuse) {
+  // validate had called these datasets valid without a word; estimate refuses each.
+  AslDataset ds;
+  EXPECT_CONTAINS(EstimateReadinessWarnings(ds).at(0), "imu0 has 0 rows");
+  for (int k = 0; k < 100; ++k) {
+    ImuSample s;
+    s.t_ns = 1'000'000'000 + k * 5'000'000;
+    ds.imu.push_back(s);
+  }
+  EXPECT_CONTAINS(EstimateReadinessWarnings(ds).at(0), "no VO rows");
+  VoMeasurement m;
+  m.t_ns = 100;  // long before the IMU
+  ds.vo[0].push_back(m);
+  EXPECT_CONTAINS(EstimateReadinessWarnings(ds).at(0),
+                  "none of the 1 VO rows lies within imu0's time span (1.000000000 s to "
+                  "1.495000000 s)");
+  m.t_ns = 1'200'000'000;
+  ds.vo[1].push_back(m);
+  EXPECT_TRUE(EstimateReadinessWarnings(ds).empty());
+  ds.imu.resize(2);
+  ASSERT_EQ(EstimateReadinessWarnings(ds).size(), 2u);  // and the row is now outside the span
+  EXPECT_CONTAINS(EstimateReadinessWarnings(ds).at(0), "imu0 has 2 rows");
+}
+
 }  // namespace dualspec::io
