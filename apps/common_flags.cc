@@ -31,8 +31,10 @@ std::string EkfOptionsFromFlags(filter::EkfRunOptions* options) {
   } else {
     return "unknown --init '" + FLAGS_init + "' (vo or groundtruth)";
   }
-  if (!(FLAGS_gate_probability > 0.0 && FLAGS_gate_probability < 1.0))
-    return "--gate_probability must be in (0, 1)";
+  // Below one half the gate rejects most good rows, and the warning would blame sensors.yaml.
+  if (!(FLAGS_gate_probability >= 0.5 && FLAGS_gate_probability < 1.0))
+    return "--gate_probability must be in [0.5, 1) (got " +
+           io::FormatDouble(FLAGS_gate_probability) + ")";
   options->ekf.gate_probability = FLAGS_gate_probability;
   if (FLAGS_static_init == "auto" || FLAGS_static_init == "off") {
     options->static_init.mode =

@@ -113,6 +113,11 @@ int Run() {
   }
   if (const std::string problem = EkfOptionsFromFlags(&options); !problem.empty())
     return Usage(problem);
+  if (options.variant == filter::FilterVariant::kThesis &&
+      options.static_init.mode == filter::StaticInitMode::kAuto)
+    return Usage(
+        "--static_init auto applies to the standard variant (the thesis filter has no "
+        "bias states for the rest to settle)");
   if (FLAGS_dataset.empty()) return Usage("--dataset is required (an ASL dataset folder)");
   if (FLAGS_out.empty()) return Usage("--out is required (the folder to write the results to)");
   const fs::path out = FLAGS_out;

@@ -109,6 +109,18 @@ std::string FlagProblem(const Command& command, const std::vector<std::string>& 
       for (std::string name; std::getline(list, name, ',');) undefok.push_back(name);
     }
   }
+  // A flag given twice in one list (the command line, or one flag file) takes the last value
+  // silently in gflags: `--mode ekf --mode batch` ran batch. A flag file's value overridden on
+  // the command line stays allowed (defaults in a file, the change where it is run).
+  std::vector<std::string> seen;
+  const auto given_twice = [&](const std::string& flag) {
+    if (std::find(seen.begin(), seen.end(), flag) != seen.end()) return true;
+    seen.push_back(flag);
+    return false;
+  };
+  const auto twice_message = [](const std::string& flag) {
+    return "--" + flag + " is given twice; give it once";
+  };
   for (size_t i = 0; i < args.size(); ++i) {
     std::string arg = args[i];
     if (arg == "--") break;
@@ -145,6 +157,7 @@ std::string FlagProblem(const Command& command, const std::vector<std::string>& 
         // --noflag (gflags takes --noflag=... as well)
         const std::string other = OtherCommandsFlag(command, name.substr(2));
         if (!other.empty() && !allowed(name.substr(2))) return other;
+        if (given_twice(name.substr(2))) return twice_message(name.substr(2));
         continue;
       }
       if (allowed(name)) continue;
@@ -153,6 +166,7 @@ std::string FlagProblem(const Command& command, const std::vector<std::string>& 
     if (const std::string other = OtherCommandsFlag(command, name);
         !other.empty() && !allowed(name))
       return other;
+    if (given_twice(name)) return twice_message(name);
     std::string value;
     if (eq != std::string::npos) {
       value = arg.substr(eq + 1);

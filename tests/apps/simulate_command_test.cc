@@ -137,6 +137,7 @@ TEST(SimulateCommandTest, AUsersOwnDatasetIsNeverOverwritten) {
 
 TEST(SimulateCommandTest, BadFlagsExitNonZeroAndWriteNothing) {
   const fs::path dir = testing::ScratchDir("bad");
+  { std::ofstream(dir / "mode.flags") << "--mode=ekf\n"; }
   const std::string out = "--out='" + (dir / "ds").string() + "'";
   const struct {
     std::string args;
@@ -179,6 +180,19 @@ TEST(SimulateCommandTest, BadFlagsExitNonZeroAndWriteNothing) {
        "--outlier_k must be 0 or 1 to 1000"},
       {"calibrate --images=nowhere --uncertainty_range_m=inf " + out, 64,
        "--uncertainty_range_m must be 0.001 to 10000 m"},
+      // gflags takes the last of a repeated flag silently (`--mode ekf --mode batch` ran batch).
+      {"estimate --dataset=nowhere --mode=ekf --mode=batch " + out, 64,
+       "--mode is given twice; give it once"},
+      {"compare --dataset=nowhere --nocompare_report --compare_report " + out, 64,
+       "--compare_report is given twice"},
+      // A flag file's value overridden on the command line stays allowed: the dataset is next.
+      {"estimate --flagfile='" + (dir / "mode.flags").string() + "' --mode=batch --dataset='" +
+           (dir / "nowhere").string() + "' " + out,
+       2, "dataset directory not found"},
+      {"estimate --dataset=nowhere --variant=thesis --static_init=auto " + out, 64,
+       "--static_init auto applies to the standard variant"},
+      {"estimate --dataset=nowhere --gate_probability=1e-300 " + out, 64,
+       "--gate_probability must be in [0.5, 1) (got 1e-300)"},
   };
   int k = 0;
   for (const auto& c : cases) {
