@@ -45,6 +45,7 @@ struct InterruptSlot {
 constexpr size_t kInterruptSlots = 16;
 std::array<InterruptSlot, kInterruptSlots> interrupt_slots;
 std::atomic<int> pending_signal{0};
+std::atomic<pid_t> interrupt_child{0};  ///< a report script running for this process, or 0
 
 // Removes `name` in `parent_fd` and, if it is a folder (not a link), all it holds. Depth-bounded;
 // several passes because removing entries while reading a folder may skip some.
@@ -133,6 +134,8 @@ extern "C" void OnTerminatingSignal(int signal_number) {
   const int saved_errno = errno;
   // Stored first: a Commit() ending now sees it (it marks its slot live, then reads this).
   pending_signal.store(signal_number);
+  // A supervisor's SIGTERM reaches this process only, not its group: pass it on.
+  if (const pid_t child = interrupt_child.load(); child > 0) ::kill(child, SIGTERM);
   if (CleanUpLiveOutputs()) DieOf(signal_number);
   errno = saved_errno;  // the Commit() finishes, then dies of it
 }
@@ -404,5 +407,12 @@ std::string WithoutStagingFolders(std::string message) {
   static const std::regex kStaging("/?\\.dualspec-staging-[0-9]+-[0-9]+");
   return std::regex_replace(message, kStaging, "");
 }
+
+TerminatedOnInterrupt::TerminatedOnInterrupt(pid_t child) {
+  InstallInterruptHandlersOnce();
+  interrupt_child.store(child);
+}
+
+TerminatedOnInterrupt::~TerminatedOnInterrupt() { interrupt_child.store(0); }
 
 }  // namespace dualspec::io

@@ -4,6 +4,8 @@
 // writers write into a staging folder inside OUT; Commit() moves what they wrote into place.
 #pragma once
 
+#include <sys/types.h>
+
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -71,6 +73,17 @@ class RemovedOnInterrupt {
 
  private:
   int slot_ = -1;
+};
+
+/// While it lives, `child` (a report script this process spawned and waits for) gets SIGTERM
+/// when this process gets SIGINT, SIGTERM or SIGHUP: a supervisor's signal reaches the tool's pid
+/// only, and the script would run on, orphaned. One child at a time.
+class TerminatedOnInterrupt {
+ public:
+  explicit TerminatedOnInterrupt(pid_t child);
+  ~TerminatedOnInterrupt();
+  TerminatedOnInterrupt(const TerminatedOnInterrupt&) = delete;
+  TerminatedOnInterrupt& operator=(const TerminatedOnInterrupt&) = delete;
 };
 
 /// `message` with every staging folder taken out of its paths ("OUT/.dualspec-staging-12-34/a.csv"

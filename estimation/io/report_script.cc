@@ -116,6 +116,7 @@ ScriptRun RunPythonScript(const std::string& python, const fs::path& script,
     run.output = python + ": " + std::strerror(spawned) + "\n";
     return run;
   }
+  const TerminatedOnInterrupt passes_signals_on(child);
   int status = 0;
   while (::waitpid(child, &status, 0) < 0 && errno == EINTR) {
   }
