@@ -2,6 +2,7 @@
 // (docs/imu-noise.md): OUT/imu_noise.yaml (Kalibr imu.yaml keys), OUT/allan.csv and OUT/allan.png.
 #include <gflags/gflags.h>
 
+#include <cctype>
 #include <climits>
 #include <cmath>
 #include <cstdio>
@@ -23,8 +24,8 @@
 #include "estimation/metrics/allan_deviation.h"
 
 DEFINE_string(imu, "",
-              "static IMU log: an imu0/data.csv in the EuRoC layout, or a dataset folder holding "
-              "one");
+              "static IMU log: an imu0/data.csv in the EuRoC layout, its imu0/ folder, or a "
+              "dataset folder holding one");
 DEFINE_string(plot_script, "",
               "plot_allan.py to use (default: $DUALSPEC_REPORT_SCRIPT_DIR, share/dualspec beside "
               "the tool, or scripts/ above it)");
@@ -152,8 +153,13 @@ void Plot(const fs::path& csv, const fs::path& png, const ImuAllanAnalysis& a) {
     }
     why = "cannot rename " + partial.string() + ": " + ec.message();
   } else if (run.exit_code == io::kScriptNoMatplotlib) {
+    // The scripts' exit code for a failed matplotlib import; what the script said, in case it
+    // is another script's code for something else.
+    std::string said = run.output;
+    while (!said.empty() && std::isspace(static_cast<unsigned char>(said.back()))) said.pop_back();
     why = "matplotlib is not installed for " + python +
-          " (apt-get install python3-matplotlib, or set DUALSPEC_PYTHON)";
+          " (apt-get install python3-matplotlib, or set DUALSPEC_PYTHON)" +
+          (said.empty() ? std::string() : "; the script said: " + said.substr(0, 400));
   } else if (run.exit_code == 127) {
     why = "cannot run " + python + "; install python3 and python3-matplotlib";
   } else {
@@ -168,7 +174,11 @@ int Run() {
   if (FLAGS_out.empty()) return Usage("--out is required (the folder for the results)");
   fs::path imu_file = FLAGS_imu;
   std::error_code ec;
-  if (fs::is_directory(imu_file, ec)) imu_file = imu_file / "imu0" / "data.csv";
+  // A dataset folder, or its imu0/ folder itself.
+  if (fs::is_directory(imu_file, ec))
+    imu_file = fs::exists(imu_file / "imu0", ec) || !fs::exists(imu_file / "data.csv", ec)
+                   ? imu_file / "imu0" / "data.csv"
+                   : imu_file / "data.csv";
   const fs::path out = FLAGS_out;
   if (const std::string problem = OutFolderProblem(out.string()); !problem.empty())
     return Usage(problem);

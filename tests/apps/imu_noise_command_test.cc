@@ -91,6 +91,13 @@ TEST(ImuNoiseCommandTest, RecoversTheSimulatedFigures) {
       RunTool("imu-noise --imu='" + ds.string() + "' --out='" + (dir / "noise2").string() + "'",
               dir / "imu_noise2.log");
   EXPECT_EQ(by_folder.exit_code, 0) << by_folder.output;
+  // And its imu0/ folder (it had looked for imu0/imu0/data.csv), with the same figures.
+  const ToolRun by_stream = RunTool(
+      "imu-noise --imu='" + (ds / "imu0").string() + "' --out='" + (dir / "noise3").string() + "'",
+      dir / "imu_noise3.log");
+  EXPECT_EQ(by_stream.exit_code, 0) << by_stream.output;
+  EXPECT_EQ(testing::ReadText(dir / "noise3" / "imu_noise.yaml"),
+            testing::ReadText(dir / "noise2" / "imu_noise.yaml"));
 }
 
 TEST(ImuNoiseCommandTest, MissingMatplotlibSkipsThePlotOnly) {
