@@ -3,6 +3,7 @@
 #pragma once
 
 #include <algorithm>
+#include <climits>
 #include <filesystem>
 #include <functional>
 #include <iostream>
@@ -45,11 +46,32 @@ inline std::optional<int> WorkerThreads(int flag) {
   return flag > 0 ? flag : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
 }
 
-/// Checked before any work: "--out '<out>' exists and is not a folder" (a usage error), else "".
+/// Checked before any work (a calibration may detect for minutes first), a usage error: OUT
+/// exists and is not a folder, is a link to nowhere, is longer than the system allows, or lies
+/// below a file. "" if fine.
 inline std::string OutFolderProblem(const std::string& out) {
+  namespace fs = std::filesystem;
   std::error_code ec;
-  if (std::filesystem::exists(out, ec) && !std::filesystem::is_directory(out, ec))
-    return "--out '" + out + "' exists and is not a folder";
+  const std::string quoted =
+      "--out '" + (out.size() > 120
+                       ? out.substr(0, 120) + "...' (" + std::to_string(out.size()) + " characters)"
+                       : out + "'");
+  if (fs::exists(out, ec) && !fs::is_directory(out, ec))
+    return quoted + " exists and is not a folder";
+  if (!fs::exists(out, ec) && fs::is_symlink(fs::symlink_status(out, ec)))
+    return quoted + " is a link that does not resolve";
+  if (out.size() >= PATH_MAX) return quoted + " is longer than the system allows";
+  for (const fs::path& part : fs::path(out))
+    if (part.string().size() > NAME_MAX)
+      return quoted + " has a folder name longer than " + std::to_string(NAME_MAX) + " characters";
+  for (fs::path parent = fs::path(out).parent_path(); !parent.empty();
+       parent = parent.parent_path()) {
+    if (fs::exists(parent, ec)) {
+      if (!fs::is_directory(parent, ec)) return quoted + ": " + parent.string() + " is a file";
+      break;
+    }
+    if (parent == parent.parent_path()) break;
+  }
   return "";
 }
 

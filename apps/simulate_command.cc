@@ -89,9 +89,8 @@ int Run() {
   const std::string why = setup.Validate();
   if (!why.empty()) return Usage(why);
   const fs::path out = FLAGS_out;
-  std::error_code ec;
-  if (fs::exists(out, ec) && !fs::is_directory(out, ec))
-    return Usage("--out '" + out.string() + "' exists and is not a folder");
+  if (const std::string problem = OutFolderProblem(out.string()); !problem.empty())
+    return Usage(problem);
   // A user's own dataset (a flight log) is never overwritten by simulated streams.
   const std::string not_simulated = SimulatedSetOutProblem(out.string(), "sim_truth");
   if (!not_simulated.empty()) return Usage(not_simulated);

@@ -199,11 +199,14 @@ bool CsvReader::Next() {
               ? row_.text_.find(',') != std::string::npos
               : Trim(row_.text_).find_first_of(" \t") != std::string_view::npos;
       if (!own_separator && other_fields.size() >= column_names_.size())
-        found += other == CsvSeparator::kComma
-                     ? " (its fields are separated by commas: a CSV file, where a "
-                       "space-separated TUM file is expected)"
-                     : " (its fields are separated by spaces: a TUM-like file, where a "
-                       "comma-separated CSV is expected)";
+        found +=
+            other == CsvSeparator::kComma
+                ? " (its fields are separated by commas: a CSV file, where a "
+                  "space-separated TUM file is expected)"
+                : std::string(" (its fields are separated by ") +
+                      (row_.text_.find('\t') != std::string::npos ? "tabs" : "spaces") +
+                      ", where a comma-separated CSV is expected" +
+                      (row_.text_.find('\t') != std::string::npos ? ")" : ": a TUM-like file)");
       row_.Fail("expected " + std::to_string(column_names_.size()) + " fields, found " + found,
                 "every data row must follow the layout " + layout_ +
                     " (extra columns may follow; header and comment lines start with '#')");

@@ -228,6 +228,12 @@ OutputSet::OutputSet(fs::path out_dir, std::vector<OwnedFiles> owned)
     : out_(std::move(out_dir)), owned_(std::move(owned)) {
   std::error_code ec;
   const bool out_exists = fs::exists(out_, ec);
+  // A link to nowhere would fail below as "File exists": name it as what it is.
+  if (!out_exists && fs::is_symlink(fs::symlink_status(out_, ec)))
+    throw OutputError(
+        out_, 0,
+        "is a link that does not resolve (to '" + fs::read_symlink(out_, ec).string() + "')",
+        "create the folder it points to, remove the link, or choose another OUT");
   // OUT as the system resolves it (links followed before "..", unlike lexically_normal): the
   // folders removed on failure or interrupt are the ones this run made, never others.
   resolved_out_ = fs::weakly_canonical(fs::absolute(out_, ec), ec);

@@ -138,6 +138,8 @@ TEST(SimulateCommandTest, AUsersOwnDatasetIsNeverOverwritten) {
 TEST(SimulateCommandTest, BadFlagsExitNonZeroAndWriteNothing) {
   const fs::path dir = testing::ScratchDir("bad");
   { std::ofstream(dir / "mode.flags") << "--mode=ekf\n"; }
+  { std::ofstream(dir / "afile") << "x\n"; }
+  fs::create_directory_symlink(dir / "nowhere", dir / "dangling");
   const std::string out = "--out='" + (dir / "ds").string() + "'";
   const struct {
     std::string args;
@@ -193,6 +195,13 @@ TEST(SimulateCommandTest, BadFlagsExitNonZeroAndWriteNothing) {
        "--static_init auto applies to the standard variant"},
       {"estimate --dataset=nowhere --gate_probability=1e-300 " + out, 64,
        "--gate_probability must be in [0.5, 1) (got 1e-300)"},
+      // OUT that cannot be made is refused before any work (calibrate had detected first).
+      {"calibrate --images=nowhere --out='" + (dir / "afile" / "x").string() + "'", 64,
+       (dir / "afile").string() + " is a file"},
+      {"simulate --scenario=nominal --out='" + (dir / "dangling").string() + "'", 64,
+       "is a link that does not resolve"},
+      {"estimate --dataset=nowhere --out=" + std::string(300, 'A'), 64,
+       "...' (300 characters) has a folder name longer than 255 characters"},
   };
   int k = 0;
   for (const auto& c : cases) {

@@ -219,6 +219,11 @@ TEST(CsvReader, MalformedRowsNameFileLineAndColumn) {
   // Space-separated rows (a TUM file) where a CSV is expected: the kind of file is named.
   msg = ErrorMessage([&] { ReadAll(file, "1 2 3\n"); });
   EXPECT_CONTAINS(msg, path + ":1: expected 3 fields, found 1 (its fields are separated by spaces");
+  // Tab-separated: said so (it had read "spaces: a TUM-like file").
+  msg = ErrorMessage([&] { ReadAll(file, "1\t2\t3\n"); });
+  EXPECT_CONTAINS(msg,
+                  ":1: expected 3 fields, found 1 (its fields are separated by tabs, where a "
+                  "comma-separated CSV is expected)");
 }
 
 TEST(CsvReader, TimestampsMustStrictlyIncrease) {

@@ -121,6 +121,22 @@ TEST(OutputSet, NothingIsRemovedThroughALink) {
   EXPECT_TRUE(fs::is_symlink(dir / "OUT" / "visible"));
 }
 
+TEST(OutputSet, AnOutThatLinksToNowhereIsNamedSo) {
+  // It had failed as "cannot create the folder: File exists".
+  const fs::path dir = dualspec::testing::ScratchDir("set_dangling");
+  fs::create_directory_symlink(dir / "nowhere", dir / "OUT");
+  try {
+    OutputSet set(dir / "OUT");
+    ADD_FAILURE() << "no error";
+  } catch (const OutputError& e) {
+    EXPECT_NE(std::string(e.what()).find("OUT: is a link that does not resolve (to '"),
+              std::string::npos)
+        << e.what();
+  }
+  EXPECT_TRUE(fs::is_symlink(dir / "OUT"));
+  EXPECT_FALSE(fs::exists(dir / "nowhere"));
+}
+
 TEST(OutputSet, TwoRunsIntoOneOutDoNotShareAStagingFolder) {
   const fs::path out = dualspec::testing::ScratchDir("set") / "OUT";
   OutputSet a(out), b(out);
