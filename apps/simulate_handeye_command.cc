@@ -56,6 +56,10 @@ int Run() {
        {FlagOutsideRange("sim_he_robot_sigma_deg", FLAGS_sim_he_robot_sigma_deg, 0.0, 10.0, "deg"),
         FlagOutsideRange("sim_he_robot_sigma_mm", FLAGS_sim_he_robot_sigma_mm, 0.0, 1e3, "mm")})
     if (!flag_problem.empty()) return Usage(flag_problem);
+  for (const std::string& flag_problem :
+       {FlagOutsideRange("sim_visible_noise", FLAGS_sim_visible_noise, 0.0, 255.0, "grey levels"),
+        FlagOutsideRange("sim_thermal_noise", FLAGS_sim_thermal_noise, 0.0, 65535.0, "counts")})
+    if (!flag_problem.empty()) return Usage(flag_problem);
   sim.robot_rotation_sigma_deg = FLAGS_sim_he_robot_sigma_deg;
   sim.robot_translation_sigma_mm = FLAGS_sim_he_robot_sigma_mm;
   sim.set.sensors[0].noise_sigma = FLAGS_sim_visible_noise;

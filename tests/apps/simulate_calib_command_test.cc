@@ -100,7 +100,18 @@ TEST(SimulateCalibCommandTest, BadFlagsWriteNothing) {
   EXPECT_EQ(run("--sim_pairs=0").exit_code, 64);
   EXPECT_EQ(run("--sim_thermal=12x3").exit_code, 64);
   EXPECT_EQ(run("--sim_thermal_bits=12").exit_code, 64);
-  EXPECT_EQ(run("--sim_max_distance=0.05 --sim_min_distance=0.04").exit_code, 64);
+  EXPECT_EQ(run("--sim_max_distance=0.5 --sim_min_distance=0.6").exit_code, 64);
+  // Values outside what the flags can mean (NaN had been taken as 0, a negative contrast ran).
+  for (const char* flags :
+       {"--sim_min_distance=nan", "--sim_max_distance=0.01", "--sim_thermal_contrast=-1",
+        "--sim_visible_noise=1e308", "--sim_column_noise=inf"}) {
+    const ToolRun bad = run(flags);
+    EXPECT_EQ(bad.exit_code, 64) << flags << "\n" << bad.output;
+    EXPECT_NE(
+        bad.output.find(std::string(flags).substr(0, std::string(flags).find('=')) + " must be"),
+        std::string::npos)
+        << bad.output;
+  }
   const ToolRun missing = run("--sim_board=/nonexistent/board.yaml");
   EXPECT_EQ(missing.exit_code, 2) << missing.output;
   EXPECT_EQ(RunTool("simulate-calib --sim_pairs=2", dir / "no_out.log").exit_code, 64);
