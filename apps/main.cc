@@ -97,8 +97,8 @@ std::string OtherCommandsFlag(const Command& command, const std::string& name) {
 }
 
 /// What is wrong with the flags, or "" (gflags itself would print an error and exit 1 without
-/// pointing to the help), including those of --flagfile files. gflags' environment flags are
-/// left to it.
+/// pointing to the help), including those of --flagfile files; of --fromenv / --tryfromenv,
+/// the names (their values are left to gflags).
 std::string FlagProblem(const Command& command, const std::vector<std::string>& args, int depth = 0,
                         std::vector<std::string> undefok = {}) {
   // Names gflags is told to let pass (--undefok=a,b), here or where the flag file was named.
@@ -128,7 +128,24 @@ std::string FlagProblem(const Command& command, const std::vector<std::string>& 
     arg.erase(0, arg[1] == '-' ? 2 : 1);
     const size_t eq = arg.find('=');
     const std::string name = arg.substr(0, eq);
-    if (name == "fromenv" || name == "tryfromenv" || name == "undefok") continue;
+    if (name == "fromenv" || name == "tryfromenv") {
+      // Flags taken from FLAGS_<name> variables get the command line's checks: gflags would
+      // print a bare "ERROR" for an unset one (--fromenv) and accept another command's flag.
+      std::string list;
+      if (eq != std::string::npos)
+        list = arg.substr(eq + 1);
+      else if (i + 1 < args.size())
+        list = args[++i];
+      std::stringstream names(list);
+      for (std::string flag; std::getline(names, flag, ',');) {
+        if (const std::string other = OtherCommandsFlag(command, flag); !other.empty())
+          return other;
+        if (name == "fromenv" && std::getenv(("FLAGS_" + flag).c_str()) == nullptr)
+          return "--fromenv names " + flag + ", but the environment has no FLAGS_" + flag;
+      }
+      continue;
+    }
+    if (name == "undefok") continue;
     if (name == "flagfile") {
       std::string files;
       if (eq != std::string::npos) {

@@ -195,6 +195,10 @@ TEST(SimulateCommandTest, BadFlagsExitNonZeroAndWriteNothing) {
        "--static_init auto applies to the standard variant"},
       {"estimate --dataset=nowhere --gate_probability=1e-300 " + out, 64,
        "--gate_probability must be in [0.5, 1) (got 1e-300)"},
+      {"estimate --dataset=nowhere --fromenv=init " + out, 64,
+       "--fromenv names init, but the environment has no FLAGS_init"},
+      {"estimate --dataset=nowhere --tryfromenv=sim_pairs " + out, 64,
+       "--sim_pairs is not a flag of `estimate`"},
       // OUT that cannot be made is refused before any work (calibrate had detected first).
       {"calibrate --images=nowhere --out='" + (dir / "afile" / "x").string() + "'", 64,
        (dir / "afile").string() + " is a file"},
