@@ -91,7 +91,7 @@ int Run() {
   if (!(FLAGS_min_coverage >= 0.0 && FLAGS_min_coverage <= 1.0))
     return UsageError("--min_coverage must be in [0, 1]");
   for (const std::string& problem :
-       {FlagOutsideRange("robust_loss_px", FLAGS_robust_loss_px, 1e-3, 1e3, "px"),
+       {RobustLossPxProblem(),
         // Below ~1 sigma the rejection takes most good corners and blames the images.
         FlagOutsideRange("outlier_k", FLAGS_outlier_k, 1.0, 1e3, "", /*zero_allowed=*/true),
         FlagOutsideRange("uncertainty_range_m", FLAGS_uncertainty_range_m, 1e-3, 1e4, "m")})

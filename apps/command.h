@@ -70,6 +70,8 @@ inline std::string OutFolderProblem(const std::string& out) {
       if (!fs::is_directory(parent, ec)) return quoted + ": " + parent.string() + " is a file";
       break;
     }
+    if (fs::is_symlink(fs::symlink_status(parent, ec)))
+      return quoted + ": " + parent.string() + " is a link that does not resolve";
     if (parent == parent.parent_path()) break;
   }
   return "";

@@ -5,6 +5,11 @@
 
 #include "estimation/io/numbers.h"
 
+// Defined by the commands that own them (calibrate, simulate-calib); checked here for all.
+DECLARE_double(robust_loss_px);
+DECLARE_double(sim_visible_noise);
+DECLARE_double(sim_thermal_noise);
+
 DEFINE_string(out, "", "output folder (created; files in it are written atomically)");
 DEFINE_string(dataset, "", "dataset folder in the ASL/EuRoC layout (docs/formats.md)");
 DEFINE_uint64(seed, 1, "random seed of generated data");
@@ -53,6 +58,18 @@ std::string FlagOutsideRange(const char* name, double value, double lo, double h
   if (*unit != '\0') range += std::string(" ") + unit;
   return std::string("--") + name + " must be " + (zero_allowed ? "0 or " : "") + range + " (got " +
          io::FormatDouble(value) + ")";
+}
+
+std::string RobustLossPxProblem() {
+  return FlagOutsideRange("robust_loss_px", FLAGS_robust_loss_px, 1e-3, 1e3, "px");
+}
+
+std::string SimNoiseProblem() {
+  for (const std::string& problem :
+       {FlagOutsideRange("sim_visible_noise", FLAGS_sim_visible_noise, 0.0, 255.0, "grey levels"),
+        FlagOutsideRange("sim_thermal_noise", FLAGS_sim_thermal_noise, 0.0, 65535.0, "counts")})
+    if (!problem.empty()) return problem;
+  return "";
 }
 
 }  // namespace dualspec::app

@@ -27,4 +27,8 @@ std::string EkfOptionsFromFlags(filter::EkfRunOptions* options);
 std::string FlagOutsideRange(const char* name, double value, double lo, double hi, const char* unit,
                              bool zero_allowed = false);
 
+/// The ranges of flags that several commands read, checked by each of them the same way.
+std::string RobustLossPxProblem();  ///< --robust_loss_px (calibrate, handeye)
+std::string SimNoiseProblem();      ///< --sim_visible_noise, --sim_thermal_noise (the simulators)
+
 }  // namespace dualspec::app

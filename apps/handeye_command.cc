@@ -67,7 +67,7 @@ int Run() {
   if (!calib::ParseRobustLoss(FLAGS_robust_loss, &options.robust_loss))
     return UsageError("--robust_loss must be huber, cauchy or none");
   for (const std::string& problem :
-       {FlagOutsideRange("robust_loss_px", FLAGS_robust_loss_px, 1e-3, 1e3, "px"),
+       {RobustLossPxProblem(),
         FlagOutsideRange("handeye_robot_sigma_deg", FLAGS_handeye_robot_sigma_deg, 1e-6, 10.0,
                          "deg"),
         FlagOutsideRange("handeye_robot_sigma_mm", FLAGS_handeye_robot_sigma_mm, 1e-5, 1e3, "mm"),

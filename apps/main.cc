@@ -96,10 +96,18 @@ std::string OtherCommandsFlag(const Command& command, const std::string& name) {
          "), so it would do nothing here; remove it (or name it in --undefok)";
 }
 
+/// Where a flag was given: depth 0 the command line (or --fromenv), 1 and more a flag file.
+struct FlagUse {
+  std::string name;
+  int depth = 0;
+};
+
 /// What is wrong with the flags, or "" (gflags itself would print an error and exit 1 without
 /// pointing to the help), including those of --flagfile files; of --fromenv / --tryfromenv,
-/// the names (their values are left to gflags).
-std::string FlagProblem(const Command& command, const std::vector<std::string>& args, int depth = 0,
+/// the names (their values are left to gflags). `seen` collects every flag given, across flag
+/// files.
+std::string FlagProblem(const Command& command, const std::vector<std::string>& args,
+                        std::vector<FlagUse>* seen, int depth = 0,
                         std::vector<std::string> undefok = {}) {
   // Names gflags is told to let pass (--undefok=a,b), here or where the flag file was named.
   for (const std::string& arg : args) {
@@ -109,16 +117,28 @@ std::string FlagProblem(const Command& command, const std::vector<std::string>& 
       for (std::string name; std::getline(list, name, ',');) undefok.push_back(name);
     }
   }
-  // A flag given twice in one list (the command line, or one flag file) takes the last value
-  // silently in gflags: `--mode ekf --mode batch` ran batch. A flag file's value overridden on
-  // the command line stays allowed (defaults in a file, the change where it is run).
-  std::vector<std::string> seen;
-  const auto given_twice = [&](const std::string& flag) {
-    if (std::find(seen.begin(), seen.end(), flag) != seen.end()) return true;
-    seen.push_back(flag);
-    return false;
+  // --undefok also lets another command's flag pass (one flag file for several commands).
+  const auto allowed = [&](const std::string& n) {
+    return std::find(undefok.begin(), undefok.end(), n) != undefok.end();
   };
-  const auto twice_message = [](const std::string& flag) {
+  // gflags takes the last of a repeated flag silently (`--mode ekf --mode batch` ran batch), and a
+  // flag file's value over one given before the --flagfile. Allowed: the command line overriding
+  // a flag file named before it (defaults in a file, the change where it is run).
+  const auto repeated = [&](const std::string& flag) -> std::string {
+    const auto it = std::find_if(seen->begin(), seen->end(),
+                                 [&](const FlagUse& use) { return use.name == flag; });
+    if (it == seen->end()) {
+      seen->push_back({flag, depth});
+      return "";
+    }
+    if (depth == 0 && it->depth > 0) {
+      it->depth = 0;
+      return "";
+    }
+    if (depth > 0 && it->depth == 0)
+      return "--" + flag +
+             " is given on the command line before a --flagfile that sets it again (the file's "
+             "value would win); give it after the --flagfile";
     return "--" + flag + " is given twice; give it once";
   };
   for (size_t i = 0; i < args.size(); ++i) {
@@ -130,18 +150,28 @@ std::string FlagProblem(const Command& command, const std::vector<std::string>& 
     const std::string name = arg.substr(0, eq);
     if (name == "fromenv" || name == "tryfromenv") {
       // Flags taken from FLAGS_<name> variables get the command line's checks: gflags would
-      // print a bare "ERROR" for an unset one (--fromenv) and accept another command's flag.
+      // print a bare "ERROR" for an unset one (--fromenv) or an unknown name, and accept another
+      // command's flag.
       std::string list;
       if (eq != std::string::npos)
         list = arg.substr(eq + 1);
-      else if (i + 1 < args.size())
+      else if (i + 1 < args.size() && args[i + 1].rfind('-', 0) != 0)
         list = args[++i];
+      else
+        return "--" + name + " needs a value (a list of flag names)";
       std::stringstream names(list);
       for (std::string flag; std::getline(names, flag, ',');) {
+        if (allowed(flag)) continue;
+        gflags::CommandLineFlagInfo info;
+        if (!gflags::GetCommandLineFlagInfo(flag.c_str(), &info))
+          return "unknown flag '--" + flag + "' (in --" + name + ")";
         if (const std::string other = OtherCommandsFlag(command, flag); !other.empty())
           return other;
-        if (name == "fromenv" && std::getenv(("FLAGS_" + flag).c_str()) == nullptr)
+        const bool set = std::getenv(("FLAGS_" + flag).c_str()) != nullptr;
+        if (name == "fromenv" && !set)
           return "--fromenv names " + flag + ", but the environment has no FLAGS_" + flag;
+        if (set)
+          if (const std::string twice = repeated(flag); !twice.empty()) return twice;
       }
       continue;
     }
@@ -157,16 +187,12 @@ std::string FlagProblem(const Command& command, const std::vector<std::string>& 
       }
       std::string problem;
       const std::vector<std::string> included = FlagFileArgs(files, depth, &problem);
-      if (problem.empty()) problem = FlagProblem(command, included, depth + 1, undefok);
+      if (problem.empty()) problem = FlagProblem(command, included, seen, depth + 1, undefok);
       if (!problem.empty())
         return problem.rfind("--flagfile", 0) == 0 ? problem
                                                    : problem + " (in --flagfile " + files + ")";
       continue;
     }
-    // --undefok also lets another command's flag pass (one flag file for several commands).
-    const auto allowed = [&](const std::string& n) {
-      return std::find(undefok.begin(), undefok.end(), n) != undefok.end();
-    };
     gflags::CommandLineFlagInfo info;
     if (!gflags::GetCommandLineFlagInfo(name.c_str(), &info)) {
       if (name.rfind("no", 0) == 0 &&
@@ -174,7 +200,7 @@ std::string FlagProblem(const Command& command, const std::vector<std::string>& 
         // --noflag (gflags takes --noflag=... as well)
         const std::string other = OtherCommandsFlag(command, name.substr(2));
         if (!other.empty() && !allowed(name.substr(2))) return other;
-        if (given_twice(name.substr(2))) return twice_message(name.substr(2));
+        if (const std::string twice = repeated(name.substr(2)); !twice.empty()) return twice;
         continue;
       }
       if (allowed(name)) continue;
@@ -183,7 +209,7 @@ std::string FlagProblem(const Command& command, const std::vector<std::string>& 
     if (const std::string other = OtherCommandsFlag(command, name);
         !other.empty() && !allowed(name))
       return other;
-    if (given_twice(name)) return twice_message(name);
+    if (const std::string twice = repeated(name); !twice.empty()) return twice;
     std::string value;
     if (eq != std::string::npos) {
       value = arg.substr(eq + 1);
@@ -270,8 +296,9 @@ int main(int argc, char** argv) {
   // Drop the command name so gflags sees only flags; anything left over is an error.
   std::vector<char*> args{argv[0]};
   for (int i = 2; i < argc; ++i) args.push_back(argv[i]);
+  std::vector<FlagUse> uses;
   if (const std::string problem =
-          FlagProblem(*command, std::vector<std::string>(args.begin() + 1, args.end()));
+          FlagProblem(*command, std::vector<std::string>(args.begin() + 1, args.end()), &uses);
       !problem.empty())
     return UsageError(command->name, problem);
   int flag_argc = static_cast<int>(args.size());

@@ -115,8 +115,7 @@ int Run() {
   for (const std::string& flag_problem :
        {FlagOutsideRange("sim_min_distance", FLAGS_sim_min_distance, 0.05, 100.0, "m", true),
         FlagOutsideRange("sim_max_distance", FLAGS_sim_max_distance, 0.05, 100.0, "m", true),
-        FlagOutsideRange("sim_visible_noise", FLAGS_sim_visible_noise, 0.0, 255.0, "grey levels"),
-        FlagOutsideRange("sim_thermal_noise", FLAGS_sim_thermal_noise, 0.0, 65535.0, "counts"),
+        SimNoiseProblem(),
         FlagOutsideRange("sim_column_noise", FLAGS_sim_column_noise, 0.0, 65535.0, "counts"),
         FlagOutsideRange("sim_thermal_contrast", FLAGS_sim_thermal_contrast, 1.0, 65535.0,
                          "counts")})

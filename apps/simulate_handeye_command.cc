@@ -49,17 +49,15 @@ int Run() {
   }
   if (FLAGS_sim_he_poses < 3 || FLAGS_sim_he_poses > 10000)
     return Usage("--sim_he_poses must be in [3, 10000]");
+  // Flags before any file is read.
+  for (const std::string& flag_problem :
+       {FlagOutsideRange("sim_he_robot_sigma_deg", FLAGS_sim_he_robot_sigma_deg, 0.0, 10.0, "deg"),
+        FlagOutsideRange("sim_he_robot_sigma_mm", FLAGS_sim_he_robot_sigma_mm, 0.0, 1e3, "mm"),
+        SimNoiseProblem()})
+    if (!flag_problem.empty()) return Usage(flag_problem);
   calib::HandEyeSimulation sim =
       calib::DefaultHandEyeSimulation(setup, FLAGS_sim_he_poses, FLAGS_seed, thermal_width);
   if (!FLAGS_sim_board.empty()) sim.set.board = io::ReadBoard(FLAGS_sim_board);  // InputError: 2
-  for (const std::string& flag_problem :
-       {FlagOutsideRange("sim_he_robot_sigma_deg", FLAGS_sim_he_robot_sigma_deg, 0.0, 10.0, "deg"),
-        FlagOutsideRange("sim_he_robot_sigma_mm", FLAGS_sim_he_robot_sigma_mm, 0.0, 1e3, "mm")})
-    if (!flag_problem.empty()) return Usage(flag_problem);
-  for (const std::string& flag_problem :
-       {FlagOutsideRange("sim_visible_noise", FLAGS_sim_visible_noise, 0.0, 255.0, "grey levels"),
-        FlagOutsideRange("sim_thermal_noise", FLAGS_sim_thermal_noise, 0.0, 65535.0, "counts")})
-    if (!flag_problem.empty()) return Usage(flag_problem);
   sim.robot_rotation_sigma_deg = FLAGS_sim_he_robot_sigma_deg;
   sim.robot_translation_sigma_mm = FLAGS_sim_he_robot_sigma_mm;
   sim.set.sensors[0].noise_sigma = FLAGS_sim_visible_noise;

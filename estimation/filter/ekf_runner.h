@@ -114,7 +114,8 @@ struct EkfStreamCounts {
   int rejected_invalid = 0;
   int before_init = 0;
   int used_for_init = 0;
-  int no_imu = 0;  ///< outside the IMU stream (before its first or after its last sample)
+  int no_imu = 0;  ///< outside the IMU stream (before its first or after its last sample; the
+                   ///< smoothers also count rows inside an IMU gap here)
 };
 
 struct EkfRunCounts {

@@ -53,7 +53,8 @@ enum class VoStatus {
   kRejectedLate,     ///< older than the filter time when it arrived (outside the latency window)
   kBeforeInit,       ///< the filter was not initialised yet (and the row could not initialise it)
   kUsedForInit,      ///< the row initialised (or re-initialised) the filter
-  kNoImu,            ///< no IMU sample after it: the filter cannot reach its time
+  kNoImu,  ///< no IMU at its time: after the last sample (the filter cannot reach it), before the
+           ///< first, or (smoothers) more than 50 ms from every sample, inside an IMU gap
   kRejectedInvalid,  ///< no camera config for its stream, non-finite values, or S not positive
 };
 

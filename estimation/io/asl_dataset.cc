@@ -565,10 +565,12 @@ void WriteAslDataset(const std::filesystem::path& dir, const AslDataset& dataset
 std::vector<std::string> EstimateReadinessWarnings(const AslDataset& dataset) {
   std::vector<std::string> warnings;
   const std::vector<ImuSample>& imu = dataset.imu;
-  if (imu.size() < 3) {
+  if (imu.empty()) {
+    warnings.push_back("imu0 has no rows: estimate needs the IMU");
+  } else if (imu.size() < 3) {
     warnings.push_back("imu0 has " + std::to_string(imu.size()) +
-                       " rows: estimate needs the IMU (the window and batch smoothers at least 3 "
-                       "rows)");
+                       " rows: too few for estimate --mode window or batch (their states need two "
+                       "IMU intervals between them)");
   }
   size_t rows = 0, inside = 0;
   for (const std::vector<VoMeasurement>& stream : dataset.vo) {
@@ -585,7 +587,8 @@ std::vector<std::string> EstimateReadinessWarnings(const AslDataset& dataset) {
                        " VO rows lies within imu0's time span (" +
                        FormatNanosecondsAsSeconds(imu.front().t_ns) + " s to " +
                        FormatNanosecondsAsSeconds(imu.back().t_ns) +
-                       " s): estimate cannot start; are the streams stamped by one clock?");
+                       " s): estimate --init vo cannot start; are the streams stamped by one "
+                       "clock?");
   }
   return warnings;
 }

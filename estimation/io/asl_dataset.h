@@ -181,10 +181,10 @@ inline constexpr int64_t kGroundTruthCheckWindowNs = 4'000'000'000;
 inline constexpr double kMaxGroundTruthRateMismatch = 0.01;  ///< rad/s
 std::string GroundTruthRotationWarning(const AslDataset& dataset);
 
-/// What makes `estimate` refuse a dataset that reads well (for `validate`): no IMU row, or so
-/// few that no interval links two states (the smoothers need 3), no VO row (only --init
-/// groundtruth can start the filter), no VO row within the IMU's time span (clocks of another
-/// origin?). One sentence each; empty when none applies.
+/// What makes `estimate` refuse a dataset that reads well (for `validate`): no IMU row, or fewer
+/// than the smoothers need (3), no VO row (only --init groundtruth can start the filter), no VO
+/// row within the IMU's time span (--init vo cannot start: clocks of another origin?). One
+/// sentence each; empty when none applies.
 std::vector<std::string> EstimateReadinessWarnings(const AslDataset& dataset);
 
 /// What estimate and compare do before they run: on a mismatch, sensors.imu.update_rate_hz

@@ -377,7 +377,9 @@ SmootherResult RunBatchSmoother(const io::AslDataset& dataset, const filter::Ekf
   }
   SmootherGraph graph = BuildGraph(dataset, ekf.states.front().state.t_ns, options);
   if (graph.node_imu.size() < 2)
-    throw filter::EkfInputError("fewer than two IMU samples after the EKF's initialisation");
+    throw filter::EkfInputError(
+        "fewer than three IMU samples after the EKF's initialisation (the smoothers' states need "
+        "two IMU intervals between them); use --mode ekf");
   std::vector<NodeBlocks> nodes = InitialNodesFromEkf(ekf, dataset, graph);
 
   const Clock::time_point start = Clock::now();

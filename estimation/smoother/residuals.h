@@ -37,12 +37,12 @@ inline constexpr int kPoseTangentSize = 6;
 inline constexpr int kSpeedBiasSize = 9;
 
 /// Square-root information of a covariance: W with W^T W = covariance^-1 (W = L^-1 for
-/// covariance = L L^T). Throws std::invalid_argument on a covariance that is not finite or has a
-/// non-positive variance. A (numerically) singular one, where some variable is fixed by the others
-/// to within 1e-6 of its own sigma, gets the inverse of its correlation matrix with the
-/// eigenvalues floored at 1e-12 instead of a garbage L^-1 (huge or unfinished): a direction that
-/// the covariance says is exact is then weighted 1e6 times its sigma, stiff but finite. The
-/// smoothers' graph avoids such factors (smoother_graph.h); this is the safety net.
+/// covariance = L L^T). Throws std::invalid_argument on a covariance that is not finite, has a
+/// non-positive variance, or is indefinite. A (numerically) singular one, where some variable is
+/// fixed by the others to within 1e-6 of its own sigma, gets the inverse of its correlation matrix
+/// with the eigenvalues floored at 1e-12 instead of a garbage L^-1 (huge or unfinished): a
+/// direction that the covariance says is exact is then weighted 1e6 times its sigma, stiff but
+/// finite. The smoothers' graph avoids such factors (smoother_graph.h); this is the safety net.
 template <int N>
 Eigen::Matrix<double, N, N> SqrtInformation(const Eigen::Matrix<double, N, N>& covariance) {
   using Matrix = Eigen::Matrix<double, N, N>;
@@ -59,6 +59,10 @@ Eigen::Matrix<double, N, N> SqrtInformation(const Eigen::Matrix<double, N, N>& c
   const Vector inv_sigma = covariance.diagonal().cwiseSqrt().cwiseInverse();
   const Matrix correlation = inv_sigma.asDiagonal() * covariance * inv_sigma.asDiagonal();
   const Eigen::SelfAdjointEigenSolver<Matrix> eig(0.5 * (correlation + correlation.transpose()));
+  // Singular is rounding below zero; clearly negative is a covariance that is wrong (a
+  // correlation beyond 1), not one to weight by.
+  if (!(eig.eigenvalues().minCoeff() > -1e-9))
+    throw std::invalid_argument("a residual's covariance is not positive semi-definite");
   const Vector inv_sqrt = eig.eigenvalues().cwiseMax(1e-12).cwiseSqrt().cwiseInverse();
   return inv_sqrt.asDiagonal() * eig.eigenvectors().transpose() * inv_sigma.asDiagonal();
 }

@@ -19,7 +19,6 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 bool IsPositiveFinite(double x) { return std::isfinite(x) && x > 0.0; }
 
-// Index of the IMU sample nearest to t_ns (imu non-empty, sorted).
 // Over one IMU interval the preintegrated position error is exactly half the interval times the
 // velocity error (the same two samples' noise drives both): the factor's covariance is singular.
 // Two intervals give a full-rank one.
@@ -27,6 +26,7 @@ constexpr size_t kMinImuIntervalsPerFactor = 2;
 // VoPoseResidual's constant-rate step from the node's sample holds over ~50 ms (docs/smoother.md).
 constexpr int64_t kMaxRowToNodeNs = 50'000'000;
 
+// Index of the IMU sample nearest to t_ns (imu non-empty, sorted).
 size_t NearestImu(const std::vector<ImuSample>& imu, int64_t t_ns) {
   const auto it = std::lower_bound(imu.begin(), imu.end(), t_ns,
                                    [](const ImuSample& s, int64_t t) { return s.t_ns < t; });
@@ -158,16 +158,16 @@ SmootherGraph BuildGraph(const io::AslDataset& dataset, int64_t t_start_ns,
       continue;
     }
     if (n < prev + kMinImuIntervalsPerFactor) {
-      // The row's sample follows the previous node's directly: only after an IMU gap (the merge
-      // distance covers it otherwise). One sample later, if the row reaches it; else the previous
-      // node.
+      // The row's sample follows the previous node's directly: after an IMU gap (or with a merge
+      // distance under one IMU period). One sample later, if the row reaches it; else the
+      // previous node; else no sample it reaches can carry a node of its own.
       n = prev + kMinImuIntervalsPerFactor;
       if (n >= imu.size() || imu[n].t_ns - m.t_ns > reach_ns) {
         if (m.t_ns - imu[prev].t_ns <= reach_ns) {
           row.status = filter::VoStatus::kAccepted;
           row_node[r] = last_node;
         } else {
-          row.status = filter::VoStatus::kNoImu;  // inside an IMU gap
+          row.status = filter::VoStatus::kNoImu;
         }
         continue;
       }
@@ -181,20 +181,24 @@ SmootherGraph BuildGraph(const io::AslDataset& dataset, int64_t t_start_ns,
     row_node[r] = last_node + 1;
   }
   if (first >= imu.size()) return g;
-  // The last node is the last sample. A VO node fewer intervals before it than a factor needs
-  // moves there when its rows still reach it (they are then up to `reach` before their node).
-  const size_t last_sample = imu.size() - 1;
-  if (vo_nodes.size() > 1 && last_sample > vo_nodes.back() &&
-      last_sample < vo_nodes.back() + kMinImuIntervalsPerFactor) {
-    bool rows_reach = true;
-    for (size_t r = 0; r < g.rows.size(); ++r)
+  // The last node is the last sample, unless that follows the last VO node (or the first state)
+  // by fewer intervals than a factor needs: then the VO node moves there when its rows still reach
+  // it (they are then up to `reach` before their node), else the graph ends at that node and the
+  // last sample is left out of the smoothed trajectory.
+  size_t last_sample = imu.size() - 1;
+  if (last_sample > vo_nodes.back() && last_sample < vo_nodes.back() + kMinImuIntervalsPerFactor) {
+    bool rows_reach = vo_nodes.size() > 1;  // the first state's node stays where the EKF starts
+    for (size_t r = 0; r < g.rows.size() && rows_reach; ++r)
       if (row_node[r] == static_cast<int>(vo_nodes.size()) - 1)
-        rows_reach = rows_reach && imu[last_sample].t_ns - g.rows[r].row.t_ns <= reach_ns;
-    if (rows_reach) vo_nodes.back() = last_sample;
+        rows_reach = imu[last_sample].t_ns - g.rows[r].row.t_ns <= reach_ns;
+    if (rows_reach)
+      vo_nodes.back() = last_sample;
+    else
+      last_sample = vo_nodes.back();
   }
 
   // All nodes: the VO nodes (the first state's included), and fill-ins where the gap is too
-  // long, up to the last sample.
+  // long, up to the last sample (as above).
   std::vector<size_t> anchors = vo_nodes;
   if (last_sample > anchors.back()) anchors.push_back(last_sample);
   g.node_imu.push_back(anchors[0]);

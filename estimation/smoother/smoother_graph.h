@@ -94,7 +94,8 @@ struct SmootherGraph {
 };
 
 /// Places the nodes from the first IMU sample at or after t_start_ns to the last IMU sample.
-/// Rows before t_start_ns are kBeforeInit, rows outside the IMU span kNoImu, rows of a camera
+/// Rows before t_start_ns are kBeforeInit, rows outside the IMU span or more than 50 ms from every
+/// IMU sample (inside a gap) kNoImu, rows of a camera
 /// without a sensors.yaml section or non-finite kRejectedInvalid; the others start as kAccepted.
 /// The longest stretch without IMU samples the smoothers bridge with one preintegrated step.
 inline constexpr double kMaxBridgedImuGapS = 1.0;

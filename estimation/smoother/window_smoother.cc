@@ -348,7 +348,9 @@ SmootherResult RunWindowSmoother(const io::AslDataset& dataset, const filter::Ek
   CheckSmootherInput(dataset, ekf);
   const SmootherGraph graph = BuildGraph(dataset, ekf.states.front().state.t_ns, options);
   if (graph.node_imu.size() < 2)
-    throw filter::EkfInputError("fewer than two IMU samples after the EKF's initialisation");
+    throw filter::EkfInputError(
+        "fewer than three IMU samples after the EKF's initialisation (the smoothers' states need "
+        "two IMU intervals between them); use --mode ekf");
   const auto start = std::chrono::steady_clock::now();
   const std::vector<NodeBlocks> initial = InitialNodesFromEkf(ekf, dataset, graph);
   WindowSmoother window(dataset, graph, options);

@@ -191,6 +191,14 @@ TEST(SimulateCommandTest, BadFlagsExitNonZeroAndWriteNothing) {
       {"estimate --flagfile='" + (dir / "mode.flags").string() + "' --mode=batch --dataset='" +
            (dir / "nowhere").string() + "' " + out,
        2, "dataset directory not found"},
+      // Before the flag file, the file's value would win: refused; the same file twice too.
+      {"estimate --mode=batch --flagfile='" + (dir / "mode.flags").string() +
+           "' --dataset=nowhere " + out,
+       64, "--mode is given on the command line before a --flagfile that sets it again"},
+      {"estimate --flagfile='" + (dir / "mode.flags").string() + "' --flagfile='" +
+           (dir / "mode.flags").string() + "' --dataset=nowhere " + out,
+       64, "--mode is given twice"},
+      {"estimate --dataset=nowhere --fromenv " + out, 64, "--fromenv needs a value"},
       {"estimate --dataset=nowhere --variant=thesis --static_init=auto " + out, 64,
        "--static_init auto applies to the standard variant"},
       {"estimate --dataset=nowhere --gate_probability=1e-300 " + out, 64,
@@ -204,6 +212,8 @@ TEST(SimulateCommandTest, BadFlagsExitNonZeroAndWriteNothing) {
        (dir / "afile").string() + " is a file"},
       {"simulate --scenario=nominal --out='" + (dir / "dangling").string() + "'", 64,
        "is a link that does not resolve"},
+      {"simulate --scenario=nominal --out='" + (dir / "dangling" / "sub").string() + "'", 64,
+       (dir / "dangling").string() + " is a link that does not resolve"},
       {"estimate --dataset=nowhere --out=" + std::string(300, 'A'), 64,
        "...' (300 characters) has a folder name longer than 255 characters"},
   };

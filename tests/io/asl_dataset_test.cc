@@ -693,7 +693,7 @@ TEST(ImuRate, EstimatorsTakeTheMeasuredRateOnlyOnAMismatch) {
 TEST(AslDataset, ReadinessWarningsSayWhyEstimateWouldRefuse) {
   // validate had called these datasets valid without a word; estimate refuses each.
   AslDataset ds;
-  EXPECT_CONTAINS(EstimateReadinessWarnings(ds).at(0), "imu0 has 0 rows");
+  EXPECT_CONTAINS(EstimateReadinessWarnings(ds).at(0), "imu0 has no rows");
   for (int k = 0; k < 100; ++k) {
     ImuSample s;
     s.t_ns = 1'000'000'000 + k * 5'000'000;
@@ -711,7 +711,7 @@ TEST(AslDataset, ReadinessWarningsSayWhyEstimateWouldRefuse) {
   EXPECT_TRUE(EstimateReadinessWarnings(ds).empty());
   ds.imu.resize(2);
   ASSERT_EQ(EstimateReadinessWarnings(ds).size(), 2u);  // and the row is now outside the span
-  EXPECT_CONTAINS(EstimateReadinessWarnings(ds).at(0), "imu0 has 2 rows");
+  EXPECT_CONTAINS(EstimateReadinessWarnings(ds).at(0), "imu0 has 2 rows: too few for estimate");
 }
 
 }  // namespace dualspec::io

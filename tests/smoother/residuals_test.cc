@@ -448,6 +448,10 @@ TEST(SqrtInformation, CholeskyWhenRegularAndFiniteWhenSingular) {
   bad = two;
   bad(2, 2) = 0.0;
   EXPECT_THROW(SqrtInformation<9>(bad), std::invalid_argument);
+  // Indefinite (a correlation of 2): a wrong covariance, not a singular one.
+  bad = two;
+  bad(0, 1) = bad(1, 0) = 2.0 * std::sqrt(two(0, 0) * two(1, 1));
+  EXPECT_THROW(SqrtInformation<9>(bad), std::invalid_argument);
 }
 
 }  // namespace

@@ -197,6 +197,66 @@ TEST(SmootherGraph, EveryImuFactorSpansTwoIntervalsAtTheEndsAndAcrossAGap) {
   for (const Matrix15d& P : window.node_covariances) EXPECT_TRUE(P.allFinite());
 }
 
+TEST(SmootherGraph, TheGraphEndsAtTheLastRowsNodeWhenTheyCannotReachTheLastSample) {
+  // A 230 ms IMU dropout just before the end, three samples after it, and a row 42 ms before the
+  // first of them: its node is the second (the first directly follows the previous node), and the
+  // last sample is one interval later but 52 ms after the row. Then the graph ends at the row's
+  // node (the last sample is left out) instead of a one-interval factor to it.
+  io::AslDataset ds = ShortDataset(12.0, 6);
+  std::vector<ImuSample>& imu = ds.imu;
+  const size_t k = imu.size() - 400;  // 2 s before the end
+  const int64_t t_k = imu[k].t_ns;
+  imu.resize(k + 1);
+  for (int j = 0; j < 3; ++j) {
+    ImuSample s = imu[k];
+    s.t_ns = t_k + 230 * kMs + j * 5 * kMs;
+    imu.push_back(s);
+  }
+  for (std::vector<io::VoMeasurement>& stream : ds.vo)
+    stream.erase(std::remove_if(stream.begin(), stream.end(),
+                                [&](const io::VoMeasurement& m) { return m.t_ns > t_k; }),
+                 stream.end());
+  io::VoMeasurement at_k = ds.vo[0].back(), late = ds.vo[0].back();
+  at_k.t_ns = t_k;
+  late.t_ns = t_k + 230 * kMs - 42 * kMs;
+  ds.vo[0].push_back(at_k);
+  ds.vo[0].push_back(late);
+  if (ds.ground_truth) {
+    std::vector<io::GroundTruthState>& gt = *ds.ground_truth;
+    gt.erase(std::remove_if(gt.begin(), gt.end(),
+                            [&](const io::GroundTruthState& x) { return x.t_ns > t_k; }),
+             gt.end());
+  }
+
+  const SmootherGraph g = BuildGraph(ds, imu[40].t_ns, SmootherOptions());
+  for (size_t j = 1; j < g.node_imu.size(); ++j)
+    EXPECT_GE(g.node_imu[j], g.node_imu[j - 1] + 2) << "nodes " << j - 1 << ", " << j;
+  EXPECT_EQ(g.node_imu.back(), k + 2);
+  ASSERT_EQ(g.rows.back().row.t_ns, late.t_ns);
+  EXPECT_EQ(g.rows.back().status, filter::VoStatus::kAccepted);
+  EXPECT_EQ(g.rows.back().node, static_cast<int>(g.node_imu.size()) - 1);
+
+  const filter::EkfRunResult ekf = filter::RunEkf(ds, filter::EkfRunOptions());
+  const SmootherResult batch = RunBatchSmoother(ds, ekf, SmootherOptions());
+  ASSERT_EQ(batch.node_covariances.size(), batch.nodes.size());
+  for (const Matrix15d& P : batch.node_covariances) EXPECT_TRUE(P.allFinite());
+  const SmootherResult window = RunWindowSmoother(ds, ekf, SmootherOptions());
+  ASSERT_EQ(window.node_covariances.size(), window.nodes.size());
+  for (const Matrix15d& P : window.node_covariances) EXPECT_TRUE(P.allFinite());
+
+  // The EKF starting one sample before the end leaves nothing to smooth: refused, saying so.
+  try {
+    io::AslDataset tiny = ds;
+    filter::EkfRunResult late_ekf = ekf;
+    late_ekf.states.front().state.t_ns = imu[imu.size() - 2].t_ns;
+    RunBatchSmoother(tiny, late_ekf, SmootherOptions());
+    ADD_FAILURE() << "no error";
+  } catch (const filter::EkfInputError& e) {
+    EXPECT_NE(std::string(e.what()).find("fewer than three IMU samples"), std::string::npos)
+        << e.what();
+  }
+}
+
 TEST(SmootherGraph, RowsOfACameraWithoutSensorsSectionAreInvalid) {
   io::AslDataset ds = ShortDataset(10.0, 1);
   ds.sensors.cams[1].reset();
