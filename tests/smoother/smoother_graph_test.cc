@@ -128,6 +128,18 @@ TEST(SmootherGraph, RowsWithinTheMergeDistanceShareANode) {
   }
 }
 
+// Both smoothers give every node a finite marginal covariance; returns the EKF run they start
+// from.
+filter::EkfRunResult ExpectFiniteMarginalsFromBothSmoothers(const io::AslDataset& ds) {
+  const filter::EkfRunResult ekf = filter::RunEkf(ds, filter::EkfRunOptions());
+  for (const SmootherResult& result : {RunBatchSmoother(ds, ekf, SmootherOptions()),
+                                       RunWindowSmoother(ds, ekf, SmootherOptions())}) {
+    EXPECT_EQ(result.node_covariances.size(), result.nodes.size()) << result.name;
+    for (const Matrix15d& P : result.node_covariances) EXPECT_TRUE(P.allFinite()) << result.name;
+  }
+  return ekf;
+}
+
 TEST(SmootherGraph, EveryImuFactorSpansTwoIntervalsAtTheEndsAndAcrossAGap) {
   // Over a single IMU interval the preintegration covariance is singular, which had cost the
   // batch its sigma.csv ("rank-deficient") and the window its whole output when the last VO row
@@ -187,14 +199,7 @@ TEST(SmootherGraph, EveryImuFactorSpansTwoIntervalsAtTheEndsAndAcrossAGap) {
   EXPECT_GT(accepted, 20);
   std::printf("rows on nodes %d, inside the gap %d\n", accepted, in_gap);
 
-  // Both smoothers give every node a finite marginal covariance.
-  const filter::EkfRunResult ekf = filter::RunEkf(ds, filter::EkfRunOptions());
-  const SmootherResult batch = RunBatchSmoother(ds, ekf, SmootherOptions());
-  ASSERT_EQ(batch.node_covariances.size(), batch.nodes.size());
-  for (const Matrix15d& P : batch.node_covariances) EXPECT_TRUE(P.allFinite());
-  const SmootherResult window = RunWindowSmoother(ds, ekf, SmootherOptions());
-  ASSERT_EQ(window.node_covariances.size(), window.nodes.size());
-  for (const Matrix15d& P : window.node_covariances) EXPECT_TRUE(P.allFinite());
+  ExpectFiniteMarginalsFromBothSmoothers(ds);
 }
 
 TEST(SmootherGraph, TheGraphEndsAtTheLastRowsNodeWhenTheyCannotReachTheLastSample) {
@@ -236,13 +241,7 @@ TEST(SmootherGraph, TheGraphEndsAtTheLastRowsNodeWhenTheyCannotReachTheLastSampl
   EXPECT_EQ(g.rows.back().status, filter::VoStatus::kAccepted);
   EXPECT_EQ(g.rows.back().node, static_cast<int>(g.node_imu.size()) - 1);
 
-  const filter::EkfRunResult ekf = filter::RunEkf(ds, filter::EkfRunOptions());
-  const SmootherResult batch = RunBatchSmoother(ds, ekf, SmootherOptions());
-  ASSERT_EQ(batch.node_covariances.size(), batch.nodes.size());
-  for (const Matrix15d& P : batch.node_covariances) EXPECT_TRUE(P.allFinite());
-  const SmootherResult window = RunWindowSmoother(ds, ekf, SmootherOptions());
-  ASSERT_EQ(window.node_covariances.size(), window.nodes.size());
-  for (const Matrix15d& P : window.node_covariances) EXPECT_TRUE(P.allFinite());
+  const filter::EkfRunResult ekf = ExpectFiniteMarginalsFromBothSmoothers(ds);
 
   // The EKF starting one sample before the end leaves nothing to smooth: refused, saying so.
   try {
