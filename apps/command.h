@@ -12,6 +12,8 @@
 #include <thread>
 #include <vector>
 
+#include "estimation/io/numbers.h"
+
 namespace dualspec::app {
 
 struct Command {
@@ -52,10 +54,7 @@ inline std::optional<int> WorkerThreads(int flag) {
 inline std::string OutFolderProblem(const std::string& out) {
   namespace fs = std::filesystem;
   std::error_code ec;
-  const std::string quoted =
-      "--out '" + (out.size() > 120
-                       ? out.substr(0, 120) + "...' (" + std::to_string(out.size()) + " characters)"
-                       : out + "'");
+  const std::string quoted = "--out " + io::QuotedStart(out, 120);
   if (fs::exists(out, ec) && !fs::is_directory(out, ec))
     return quoted + " exists and is not a folder";
   if (!fs::exists(out, ec) && fs::is_symlink(fs::symlink_status(out, ec)))

@@ -56,8 +56,7 @@ void PrintCounts(const filter::EkfRunResult& run, const io::AslDataset& ds) {
     std::printf(
         "  vo%d%s: %d rows: %d accepted, %d rejected by the gate, %d late, %d invalid, "
         "%d used for initialisation, %d before initialisation, %d without IMU (outside its span, "
-        "or, for the smoothers, in an "
-        "IMU gap)\n",
+        "or, for the smoothers, in an IMU gap)\n",
         cam, name.c_str(), s.rows, s.accepted, s.rejected_gate, s.rejected_late, s.rejected_invalid,
         s.used_for_init, s.before_init, s.no_imu);
   }

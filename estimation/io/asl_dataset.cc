@@ -106,6 +106,15 @@ ImuNoiseParams ReadImuNoise(const YamlNode& imu) {
   return noise;
 }
 
+// The VO sigmas' bounds, one rule for the reader and the writer: far outside any VO, so that a
+// typing or unit error is named at its line rather than as an overflow in the filter's output
+// (the position sigma at 1 m between 1 nm and 1 km, the rotation between 1 nrad and pi).
+bool VoPositionSigmaInRange(double base, double per_metre) {
+  return base + per_metre >= kMinVoSigma && base <= kMaxVoSigmaPosition &&
+         per_metre <= kMaxVoSigmaPosition;
+}
+bool VoRotationSigmaInRange(double sigma) { return sigma >= kMinVoSigma && sigma <= M_PI; }
+
 CameraSensorConfig ReadCameraSensor(const YamlNode& cam) {
   CameraSensorConfig config;
   config.name = cam.Get("name", "add name: visible (cam0) or thermal (cam1)").AsString();
@@ -129,10 +138,7 @@ CameraSensorConfig ReadCameraSensor(const YamlNode& cam) {
     position.Fail("base and per_metre must be >= 0 and not both 0",
                   "write vo_sigma_position: [base, per_metre] (sigma = base + per_metre * range)");
   }
-  // Bounds far outside any VO, so that a typing or unit error is named here rather than as an
-  // overflow in the filter's output (the sigma at 1 m between 1 nm and 1 km).
-  if (!(sigma[0] + sigma[1] >= kMinVoSigma) || sigma[0] > kMaxVoSigmaPosition ||
-      sigma[1] > kMaxVoSigmaPosition) {
+  if (!VoPositionSigmaInRange(sigma[0], sigma[1])) {
     position.Fail("[" + FormatDouble(sigma[0]) + ", " + FormatDouble(sigma[1]) +
                       "] is outside any VO's range (base + per_metre between " +
                       FormatDouble(kMinVoSigma) + " and " + FormatDouble(kMaxVoSigmaPosition) +
@@ -143,7 +149,7 @@ CameraSensorConfig ReadCameraSensor(const YamlNode& cam) {
   config.vo_sigma_position_per_metre = sigma[1];
   const YamlNode rotation = cam.Get("vo_sigma_rotation", "add vo_sigma_rotation: <rad>");
   config.vo_sigma_rotation = Positive(rotation, "write the VO rotation standard deviation in rad");
-  if (config.vo_sigma_rotation < kMinVoSigma || config.vo_sigma_rotation > M_PI)
+  if (!VoRotationSigmaInRange(config.vo_sigma_rotation))
     rotation.Fail(FormatDouble(config.vo_sigma_rotation) + " rad is outside [" +
                       FormatDouble(kMinVoSigma) + ", pi]",
                   "write the VO rotation standard deviation in radians (not degrees)");
@@ -165,10 +171,9 @@ YamlWriter FormatSensors(const std::filesystem::path& file, const SensorsConfig&
     if (cam.name.empty()) refuse(CameraKey(c) + ": an empty name");
     if (!(base >= 0.0 && per_metre >= 0.0 && base + per_metre > 0.0))
       refuse(CameraKey(c) + ": vo_sigma_position must be >= 0 and not both 0");
-    if (!(base + per_metre >= kMinVoSigma && base <= kMaxVoSigmaPosition &&
-          per_metre <= kMaxVoSigmaPosition))
+    if (!VoPositionSigmaInRange(base, per_metre))
       refuse(CameraKey(c) + ": vo_sigma_position outside the reader's range");
-    if (!(cam.vo_sigma_rotation >= kMinVoSigma && cam.vo_sigma_rotation <= M_PI))
+    if (!VoRotationSigmaInRange(cam.vo_sigma_rotation))
       refuse(CameraKey(c) + ": vo_sigma_rotation outside [" + FormatDouble(kMinVoSigma) +
              ", pi] rad");
     if (cam.T_I_C.translation().stableNorm() > kMaxImuCameraDistance)

@@ -198,15 +198,15 @@ bool CsvReader::Next() {
           separator_ == CsvSeparator::kComma
               ? row_.text_.find(',') != std::string::npos
               : Trim(row_.text_).find_first_of(" \t") != std::string_view::npos;
+      const bool tabs = row_.text_.find('\t') != std::string::npos;
       if (!own_separator && other_fields.size() >= column_names_.size())
-        found +=
-            other == CsvSeparator::kComma
-                ? " (its fields are separated by commas: a CSV file, where a "
-                  "space-separated TUM file is expected)"
-                : std::string(" (its fields are separated by ") +
-                      (row_.text_.find('\t') != std::string::npos ? "tabs" : "spaces") +
-                      ", where a comma-separated CSV is expected" +
-                      (row_.text_.find('\t') != std::string::npos ? ")" : ": a TUM-like file)");
+        found += other == CsvSeparator::kComma
+                     ? " (its fields are separated by commas: a CSV file, where a "
+                       "space-separated TUM file is expected)"
+                 : tabs ? " (its fields are separated by tabs, where a comma-separated CSV is "
+                          "expected)"
+                        : " (its fields are separated by spaces, where a comma-separated CSV is "
+                          "expected: a TUM-like file)";
       row_.Fail("expected " + std::to_string(column_names_.size()) + " fields, found " + found,
                 "every data row must follow the layout " + layout_ +
                     " (extra columns may follow; header and comment lines start with '#')");

@@ -92,13 +92,14 @@ ParseStatus ParseSecondsToNanoseconds(std::string_view text, int64_t* t_ns) {
   return ParseStatus::kOk;
 }
 
+std::string QuotedStart(std::string_view text, size_t max_chars) {
+  if (text.size() <= max_chars) return "'" + std::string(text) + "'";
+  return "'" + std::string(text.substr(0, max_chars)) + "...' (" + std::to_string(text.size()) +
+         " characters)";
+}
+
 std::string DescribeParseFailure(ParseStatus status, std::string_view text, const char* expected) {
-  // A field of a corrupt file can be megabytes long: quote its start, and say how long it is.
-  constexpr size_t kMaxQuoted = 40;
-  const std::string quoted = text.size() <= kMaxQuoted
-                                 ? "'" + std::string(text) + "'"
-                                 : "'" + std::string(text.substr(0, kMaxQuoted)) + "...' (" +
-                                       std::to_string(text.size()) + " characters)";
+  const std::string quoted = QuotedStart(text, 40);
   switch (status) {
     case ParseStatus::kOk:
       return quoted + " is valid";

@@ -26,6 +26,10 @@ ParseStatus ParseInt64(std::string_view text, int64_t* value);
 /// round to the nearest ns; exponent forms ("1.4e9") go through double (about 0.2 us at 1e9 s).
 ParseStatus ParseSecondsToNanoseconds(std::string_view text, int64_t* t_ns);
 
+/// `text` in single quotes for a message; beyond `max_chars`, its start and its length
+/// ("'AAAA...' (5000 characters)"): a corrupt field or a pasted path can be megabytes long.
+std::string QuotedStart(std::string_view text, size_t max_chars);
+
 /// Problem text for an error message, e.g. "'1.0abc' is not a number" (`expected` = "a number"
 /// or "an integer").
 std::string DescribeParseFailure(ParseStatus status, std::string_view text,

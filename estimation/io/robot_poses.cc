@@ -4,7 +4,6 @@
 
 #include "estimation/io/csv.h"
 #include "estimation/io/csv_geometry.h"
-#include "estimation/io/numbers.h"
 
 namespace dualspec::io {
 namespace {
@@ -30,11 +29,7 @@ std::vector<RobotPose> ReadRobotPoses(const std::filesystem::path& file) {
                "give each image stem one robot pose");
     }
     const Eigen::Vector3d p = ReadVector3(row, 1);
-    if (p.cwiseAbs().maxCoeff() > kMaxRobotPosition)
-      row.Fail("the flange is " + FormatDouble(p.cwiseAbs().maxCoeff()) +
-                   " m from the base along an axis, beyond any robot (at most " +
-                   FormatDouble(kMaxRobotPosition) + " m)",
-               "write T_B_E's translation in metres");
+    RefuseBeyond(row, 1, p, kMaxRobotPosition, "m", "any robot's reach", "|p|");
     pose.T_B_E = SE3d(ReadQuaternionWxyz(row, 4), p);
     poses.push_back(pose);
   }

@@ -61,7 +61,7 @@ TEST(RobotPoses, MalformedInput) {
       file.string() + ":1: column 1 (stem): a control character (byte 0x00 after 1 characters)");
   WriteText(file, "a,0,1e308,0,1,0,0,0\n");
   EXPECT_CONTAINS(ErrorMessage([&] { ReadRobotPoses(file); }),
-                  file.string() + ":1: the flange is 1e+308 m from the base along an axis");
+                  file.string() + ":1: column 3 (p_y): 1e+308 m is beyond any robot's reach");
 }
 
 }  // namespace
