@@ -14,6 +14,7 @@
 #include "estimation/io/camchain.h"
 #include "estimation/io/error.h"
 #include "estimation/io/tum.h"
+#include "estimation/models/geometry/angles.h"
 
 DEFINE_string(camchain, "",
               "camchain.yaml (Kalibr layout): validate checks it, handeye takes the rig's "
@@ -39,8 +40,8 @@ void PrintCamchain(const std::string& path) {
               << " fy=" << c.params[1] << " cx=" << c.params[2] << " cy=" << c.params[3] << "\n";
     if (i > 0) {
       const auto [angle, distance] = PoseDistance(SE3d(), chain.rig.T_Ci_C0[i]);
-      std::cout << "        T_C" << i << "_C0: rotation " << angle * 180.0 / M_PI
-                << " deg, baseline " << distance * 1000.0 << " mm\n";
+      std::cout << "        T_C" << i << "_C0: rotation " << angle * kRadToDeg << " deg, baseline "
+                << distance * 1000.0 << " mm\n";
     }
   }
 }

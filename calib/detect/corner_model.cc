@@ -8,11 +8,12 @@
 #include <limits>
 #include <vector>
 
+#include "estimation/models/geometry/angles.h"
+
 namespace dualspec::calib {
 
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 constexpr double kInvSqrt2 = 0.70710678118654752440;
 constexpr double kInvSqrt2Pi = 0.39894228040143267794;  // 1 / sqrt(2 pi)
 // Beyond this many sigmas from an edge its blur is below 1e-8: the saddle is a product there.
@@ -475,8 +476,8 @@ CornerModelFit FitOnce(const Problem& problem, const CornerWindow& window,
   fit.noise_rms = std::sqrt(sq / r.size());
   // Angle between the two edges as lines (the same as between their normals), 0..90 degrees.
   fit.edge_angle_deg =
-      std::acos(std::clamp(std::abs(std::cos((*x)[kTheta1] - (*x)[kTheta2])), 0.0, 1.0)) * 180.0 /
-      kPi;
+      std::acos(std::clamp(std::abs(std::cos((*x)[kTheta1] - (*x)[kTheta2])), 0.0, 1.0)) *
+      kRadToDeg;
 
   const Eigen::Vector2d n1(std::cos((*x)[kTheta1]), std::sin((*x)[kTheta1]));
   const Eigen::Vector2d n2(std::cos((*x)[kTheta2]), std::sin((*x)[kTheta2]));

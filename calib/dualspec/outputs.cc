@@ -17,12 +17,12 @@
 #include "estimation/io/atomic_file.h"
 #include "estimation/io/numbers.h"
 #include "estimation/io/report_script.h"
+#include "estimation/models/geometry/angles.h"
 #include "estimation/models/geometry/so3.h"
 
 namespace dualspec::calib {
 namespace {
 
-constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
 const char* const kCameraLabel[2] = {"visible", "thermal"};
 
 std::vector<double> ToVector(const Eigen::MatrixXd& m) {

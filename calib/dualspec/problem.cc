@@ -26,6 +26,7 @@
 #include "calib/dualspec/residuals.h"
 #include "estimation/io/numbers.h"
 #include "estimation/models/camera/camera.h"
+#include "estimation/models/geometry/angles.h"
 #include "estimation/models/geometry/so3.h"
 
 namespace dualspec::calib {
@@ -34,8 +35,6 @@ namespace {
 constexpr int kNumCameras = 2;
 constexpr int kMaxModelParams = PinholeRadtan<double>::kNumParams;
 const char* const kCameraNames[kNumCameras] = {"camera 0 (visible)", "camera 1 (thermal)"};
-constexpr double kPi = 3.14159265358979323846;
-constexpr double kRadToDeg = 180.0 / kPi;
 // Below this spread of board orientations over a camera's views its intrinsics are not observable
 // (any real calibration set turns the board by tens of degrees).
 constexpr double kMinOrientationSpreadDeg = 2.0;
@@ -107,7 +106,7 @@ double ConsistencyDistance(const SE3d& a, const SE3d& b) {
   const double angle = PoseDistance(a, b).first;
   const double translation_tolerance =
       0.05 + 0.2 * std::max(a.translation().norm(), b.translation().norm());
-  return angle / (5.0 * kPi / 180.0) +
+  return angle / (5.0 * kDegToRad) +
          (a.translation() - b.translation()).norm() / translation_tolerance;
 }
 
@@ -1104,9 +1103,11 @@ class DualProblem {
         if (!via_extrinsic) {
           S = d_params * intrinsics_covariance_[c] * d_params.transpose();
         } else {
-          // p_C1 = R p_C0 + p; Ceres' rotation tangent d turns R by Exp(2d) on the left.
+          // p_C1 = R p_C0 + p with R = R_est Exp(phi): d p_C1 / d phi = -R Hat(p_C0), and
+          // R Hat(p_C0) = Hat(R p_C0) R = Hat(p_C1 - p) R.
           Eigen::Matrix<double, 3, 6> d_point_d_extrinsic;
-          d_point_d_extrinsic.leftCols<3>() = -2.0 * Hat<double>(p_C - T_C1_C0.translation());
+          d_point_d_extrinsic.leftCols<3>() =
+              -Hat<double>(p_C - T_C1_C0.translation()) * T_C1_C0.R();
           d_point_d_extrinsic.rightCols<3>() = Eigen::Matrix3d::Identity();
           Eigen::Matrix<double, 2, Eigen::Dynamic> J(2, n + 6);
           J.leftCols(n) = d_params;
@@ -1197,19 +1198,15 @@ class DualProblem {
     }
     if (both_) {
       result_.T_C1_C0 = PoseFromBlock(extrinsic_.data());
-      const Eigen::Matrix<double, 6, 6> G = PoseTangentToRightPhi(result_.T_C1_C0);
-      result_.extrinsic_covariance = G * extrinsic_tangent_covariance_ * G.transpose();
+      // The tangent is [phi; p] (pose_block.h): no conversion.
+      result_.extrinsic_covariance = extrinsic_tangent_covariance_;
       const Eigen::Matrix<double, 6, 1> sigma =
           result_.extrinsic_covariance.diagonal().cwiseMax(0.0).cwiseSqrt();
-      result_.rotation_sigma_deg = sigma.head<3>() * 180.0 / kPi;
+      result_.rotation_sigma_deg = sigma.head<3>() * kRadToDeg;
       result_.translation_sigma_mm = sigma.tail<3>() * 1000.0;
-      // [intrinsics 0; intrinsics 1; T_C1_C0 as [phi; p]]: the tangent one, the extrinsic through
-      // G.
+      // [intrinsics 0; intrinsics 1; T_C1_C0 as [phi; p]].
       const Eigen::MatrixXd C = SharedTangentCovariance();
-      Eigen::MatrixXd T = Eigen::MatrixXd::Identity(C.rows(), C.cols());
-      T.bottomRightCorner<6, 6>() = G;
-      const Eigen::MatrixXd J = T * C * T.transpose();
-      result_.joint_covariance = 0.5 * (J + J.transpose());
+      result_.joint_covariance = 0.5 * (C + C.transpose());
     }
     result_.num_pairs_used = both_ ? CountPairs() : 0;
     for (const Stem& stem : stems_) {

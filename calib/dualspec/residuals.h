@@ -5,8 +5,9 @@
 //   intrinsics   CameraModel<double>::kNumParams doubles, the shared model's own layout
 //                (PinholeRadtan: fx fy cx cy k1 k2 p1 p2 k3; PinholeEquidistant: fx fy cx cy
 //                k1..k4)
-//   pose         7 doubles [qx qy qz qw px py pz]: an SE3 in Eigen's quaternion memory order, on
-//                the manifold EigenQuaternionManifold x EuclideanManifold<3> (NewPoseManifold)
+//   pose         7 doubles [qx qy qz qw px py pz] on PoseManifold, tangent [phi; dp] with
+//                R = R_est Exp(phi): the layout and convention of every Ceres problem here
+//                (estimation/models/geometry/pose_block.h)
 // The board pose of an instant is T_C0_K (K = board frame, docs/conventions.md); the extrinsic is
 // T_C1_C0. A corner seen by the reference camera C0 goes K -> C0; one seen by C1 goes
 // K -> C0 -> C1.
@@ -15,7 +16,6 @@
 #include <ceres/autodiff_cost_function.h>
 #include <ceres/loss_function.h>
 #include <ceres/manifold.h>
-#include <ceres/product_manifold.h>
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
@@ -23,30 +23,10 @@
 
 #include "calib/dualspec/problem.h"
 #include "estimation/models/camera/camera.h"
+#include "estimation/models/geometry/pose_block.h"
 #include "estimation/models/geometry/se3.h"
 
 namespace dualspec::calib {
-
-/// Size of a pose parameter block: quaternion x y z w, then translation.
-inline constexpr int kPoseBlockSize = 7;
-/// Size of its tangent space: rotation (Ceres' left perturbation, see PoseTangentToRightPhi), then
-/// translation.
-inline constexpr int kPoseTangentSize = 6;
-
-/// View of a 7-double pose block as an SE3 (the block holds a unit quaternion; SE3 renormalises).
-template <typename T>
-SE3<T> PoseFromBlock(const T* block) {
-  const Eigen::Map<const Eigen::Quaternion<T>> q(block);
-  const Eigen::Map<const Vec3<T>> p(block + 4);
-  return SE3<T>(Eigen::Quaternion<T>(q), Vec3<T>(p));
-}
-
-inline void PoseToBlock(const SE3d& pose, double* block) {
-  Eigen::Map<Eigen::Quaterniond> q(block);
-  Eigen::Map<Eigen::Vector3d> p(block + 4);
-  q = pose.rotation();
-  p = pose.translation();
-}
 
 /// The whitened reprojection residual of a board corner p_K in a camera at T_C_K:
 /// r = (Project(T_C_K * p_K) - observed) * inv_sigma. False where the model has no projection.
@@ -131,26 +111,10 @@ class BoardCornerReprojection {
   double inv_sigma_;
 };
 
-using PoseManifold =
-    ceres::ProductManifold<ceres::EigenQuaternionManifold, ceres::EuclideanManifold<3>>;
-
-/// Manifold of a 7-double pose block (Problem::SetManifold takes ownership).
-inline ceres::Manifold* NewPoseManifold() { return new PoseManifold(); }
-
 /// Manifold of a radtan intrinsics block with k3 (index 8) held at its value, for the
 /// 4-coefficient radtan model.
 inline ceres::Manifold* NewRadtan4Manifold() {
   return new ceres::SubsetManifold(PinholeRadtan<double>::kNumParams, {8});
-}
-
-/// Jacobian G of the right rotation vector and translation [phi_R; p] of a pose with respect to
-/// the tangent of PoseManifold at that pose. Ceres' quaternion Plus is q' = [cos|d|, sin|d| d/|d|]
-/// * q, a left rotation by 2d, so phi_R = 2 R^T d (R Exp(phi_R) = Exp(2d) R). Covariances in
-/// the tangent map as G C G^T.
-inline Eigen::Matrix<double, 6, 6> PoseTangentToRightPhi(const SE3d& pose) {
-  Eigen::Matrix<double, 6, 6> G = Eigen::Matrix<double, 6, 6>::Identity();
-  G.topLeftCorner<3, 3>() = 2.0 * pose.R().transpose();
-  return G;
 }
 
 }  // namespace dualspec::calib

@@ -7,12 +7,11 @@
 
 #include "calib/detect/image_set.h"
 #include "estimation/models/camera/camera.h"
+#include "estimation/models/geometry/angles.h"
 #include "estimation/models/geometry/so3.h"
 
 namespace dualspec::calib {
 namespace {
-
-constexpr double kDegToRad = 3.14159265358979323846 / 180.0;
 
 /// Projections of all corners, or nullopt when one leaves the image (or the model).
 std::optional<std::vector<Eigen::Vector2d>> ProjectBoard(const Camera& camera, const SE3d& T_C_K,
@@ -70,7 +69,7 @@ SyntheticSet SynthesizeObservations(const SyntheticSetSpec& spec) {
       if (!aim_camera.Unproject(target, &bearing)) continue;
       const double range = spec.min_range_m + uniform(rng) * (spec.max_range_m - spec.min_range_m);
       // Tilt about a random axis in the board plane, then turn about the normal.
-      const double axis_angle = 2.0 * 3.14159265358979323846 * uniform(rng);
+      const double axis_angle = 2.0 * kPi * uniform(rng);
       const double tilt = spec.max_tilt_deg * kDegToRad * std::sqrt(uniform(rng));
       const double spin = spec.max_spin_deg * kDegToRad * (2.0 * uniform(rng) - 1.0);
       const Eigen::Vector3d tilt_axis(std::cos(axis_angle), std::sin(axis_angle), 0.0);

@@ -6,13 +6,11 @@
 #include <sstream>
 
 #include "estimation/io/numbers.h"
+#include "estimation/models/geometry/angles.h"
 #include "estimation/models/geometry/so3.h"
 
 namespace dualspec::calib {
 namespace {
-
-constexpr double kPi = 3.14159265358979323846;
-constexpr double kDeg = kPi / 180.0;
 
 std::string AxisText(const Eigen::Vector3d& axis) {
   return "[" + io::FormatFixed(axis.x(), 2) + ", " + io::FormatFixed(axis.y(), 2) + ", " +
@@ -63,7 +61,7 @@ std::vector<std::pair<int, int>> SelectMotionPairs(const std::vector<SE3d>& T_W_
     for (int j = i + 1; j < n; ++j) {
       ++r.num_pairs;
       const Eigen::Vector3d phi = LogQuaternion((T_W_H[i].inverse() * T_W_H[j]).rotation());
-      const double angle = phi.norm() / kDeg;
+      const double angle = phi.norm() * kRadToDeg;
       r.max_rotation_deg = std::max(r.max_rotation_deg, angle);
       if (angle < options.min_pair_rotation_deg) {
         ++r.num_small_rotation;
@@ -91,7 +89,7 @@ std::vector<std::pair<int, int>> SelectMotionPairs(const std::vector<SE3d>& T_W_
   for (size_t a = 0; a < axes.size(); ++a)
     for (size_t b = a + 1; b < axes.size(); ++b)
       best_sin = std::max(best_sin, axes[a].cross(axes[b]).norm());
-  r.axis_spread_deg = std::asin(std::min(1.0, best_sin)) / kDeg;
+  r.axis_spread_deg = std::asin(std::min(1.0, best_sin)) * kRadToDeg;
   if (r.axis_spread_deg < options.min_axis_angle_deg) {
     const Eigen::Vector3d other = Perpendicular(axes.front());
     throw HandEyeInputError(

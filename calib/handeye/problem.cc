@@ -27,14 +27,13 @@
 #include "estimation/io/error.h"
 #include "estimation/io/numbers.h"
 #include "estimation/models/camera/camera.h"
+#include "estimation/models/geometry/angles.h"
 #include "estimation/models/geometry/so3.h"
 #include "estimation/models/sparse_jacobian.h"
 
 namespace dualspec::calib {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
-constexpr double kDeg = kPi / 180.0;
 constexpr int kNumCameras = 2;
 const char* const kCameraNames[kNumCameras] = {"camera 0 (visible)", "camera 1 (thermal)"};
 
@@ -475,7 +474,7 @@ class HandEyeProblem {
     problem_ = std::make_unique<ceres::Problem>();
     num_residuals_ = 0;
     thermal_in_problem_ = false;
-    const double sigma_rotation = RobotRotationSigmaDeg() * kDeg;
+    const double sigma_rotation = RobotRotationSigmaDeg() * kDegToRad;
     const double sigma_translation = RobotTranslationSigmaMm() * 1e-3;
     for (StemState& stem : stems_) {
       problem_->AddResidualBlock(
@@ -645,7 +644,7 @@ class HandEyeProblem {
     std::vector<std::pair<const double*, const double*>> blocks;
     for (const StemState& stem : stems_) blocks.emplace_back(stem.P.data(), stem.P.data());
     if (!covariance.Compute(blocks, problem_.get())) return unknown;
-    const double sigma_rotation = RobotRotationSigmaDeg() * kDeg;
+    const double sigma_rotation = RobotRotationSigmaDeg() * kDegToRad;
     const double sigma_translation = RobotTranslationSigmaMm() * 1e-3;
     std::array<double, 2> sum = {0.0, 0.0};
     RobotVariance v{{0.0, 0.0}, {0.0, 0.0}};
@@ -694,7 +693,7 @@ class HandEyeProblem {
     for (const StemState& stem : stems_) {
       const auto [angle, distance] =
           PoseDistance(stem.T_B_E_reported, PoseFromBlock(stem.P.data()));
-      rotation_deg.push_back(angle / kDeg);
+      rotation_deg.push_back(angle * kRadToDeg);
       translation_mm.push_back(distance * 1e3);
     }
     HandEyeFit fit;
@@ -757,20 +756,15 @@ class HandEyeProblem {
       covariance.GetCovarianceBlockInTangentSpace(a, b, C.data());
       return Mat6(C);
     };
-    const SE3d X = PoseFromBlock(X_.data());
-    const SE3d Z = PoseFromBlock(Z_.data());
-    const SE3d E = PoseFromBlock(E_.data());
-    const Mat6 Gx = PoseTangentToRightPhi(X);
-    const Mat6 Gz = PoseTangentToRightPhi(Z);
-    const Mat6 Ge = PoseTangentToRightPhi(E);
-    C_xx_ = Gx * get(X_.data(), X_.data()) * Gx.transpose();
-    C_zz_ = Gz * get(Z_.data(), Z_.data()) * Gz.transpose();
+    // The pose tangent is [phi; p] (pose_block.h): the covariances need no conversion.
+    C_xx_ = get(X_.data(), X_.data());
+    C_zz_ = get(Z_.data(), Z_.data());
     if (refined) {
-      C_ee_ = Ge * get(E_.data(), E_.data()) * Ge.transpose();
-      C_xe_ = Gx * get(X_.data(), E_.data()) * Ge.transpose();
+      C_ee_ = get(E_.data(), E_.data());
+      C_xe_ = get(X_.data(), E_.data());
     }
     result_.extrinsic_refined = refined;
-    if (options_.consider_calibration_uncertainty) AddCalibrationUncertainty(Gx, Gz, Ge);
+    if (options_.consider_calibration_uncertainty) AddCalibrationUncertainty();
   }
 
   /// A held parameter block with a known covariance (in its tangent space) and where it sits in
@@ -789,7 +783,7 @@ class HandEyeProblem {
   /// Cov(x) = A^-1 + G C_c G^T and Cov(x, c) = G C_c, G = -A^-1 B. With the camchain's joint
   /// covariance C_c has the cross-covariances of its cameras' intrinsics and T_C1_C0 (they are
   /// estimated together and correlated); without, the blocks are taken as independent.
-  void AddCalibrationUncertainty(const Mat6& Gx, const Mat6& Gz, const Mat6& Ge) {
+  void AddCalibrationUncertainty() {
     const CalibrationUncertainty& u = input_.calibration_uncertainty;
     // The joint covariance is laid out over both cameras' intrinsics and T_C1_C0.
     const bool joint = u.joint.size() > 0 && u.intrinsics[0].size() > 0 &&
@@ -818,9 +812,8 @@ class HandEyeProblem {
     }
     const bool held_extrinsic = thermal_in_problem_ && !options_.refine_extrinsic && u.T_C1_C0;
     if (held_extrinsic) {
-      const Mat6 Ge_inv = Ge.inverse();
-      considered.push_back({E_.data(), Ge_inv * *u.T_C1_C0 * Ge_inv.transpose(), "T_C1_C0",
-                            joint_extrinsic, Ge_inv});
+      considered.push_back(
+          {E_.data(), *u.T_C1_C0, "T_C1_C0", joint_extrinsic, Eigen::MatrixXd::Identity(6, 6)});
     }
     if (considered.empty()) {
       if (unlinked_extrinsic) result_.considered.push_back("T_C1_C0");
@@ -882,20 +875,20 @@ class HandEyeProblem {
     }
     const Eigen::MatrixXd GC = G * Cc;
     const Eigen::MatrixXd added = GC * G.transpose();
-    C_xx_ += Gx * Mat6(added.block<6, 6>(0, 0)) * Gx.transpose();
-    C_zz_ += Gz * Mat6(added.block<6, 6>(6, 6)) * Gz.transpose();
+    C_xx_ += added.block<6, 6>(0, 0);
+    C_zz_ += added.block<6, 6>(6, 6);
     if (refined) {
-      C_ee_ += Ge * Mat6(added.block<6, 6>(12, 12)) * Ge.transpose();
-      C_xe_ += Gx * Mat6(added.block<6, 6>(0, 12)) * Ge.transpose();
+      C_ee_ += added.block<6, 6>(12, 12);
+      C_xe_ += added.block<6, 6>(0, 12);
     }
     if (held_extrinsic) {
       // The held T_C1_C0 is the last considered block: its own covariance, and its correlation
       // with X through the thermal views, enter the chained T_H_C1.
       C_ee_ = *u.T_C1_C0;
-      C_xe_ = Gx * Mat6(GC.block<6, 6>(0, num_considered - 6)) * Ge.transpose();
+      C_xe_ = GC.block<6, 6>(0, num_considered - 6);
     } else if (unlinked_extrinsic && joint) {
       // X moves with the considered intrinsics, which are correlated with T_C1_C0.
-      C_xe_ = Gx * Mat6((G.topRows<6>() * C_c_e).eval());
+      C_xe_ = G.topRows<6>() * C_c_e;
     }
     C_xx_ = 0.5 * (C_xx_ + C_xx_.transpose());
     C_zz_ = 0.5 * (C_zz_ + C_zz_.transpose());
@@ -981,7 +974,7 @@ class HandEyeProblem {
       result_.robot_poses[stem.name] = estimated;
       stem_of_name[stem.name] = static_cast<int>(s);
       const auto [angle, distance] = PoseDistance(stem.T_B_E_reported, estimated);
-      sum_rotation += std::pow(angle / kDeg, 2);
+      sum_rotation += std::pow(angle * kRadToDeg, 2);
       sum_translation += std::pow(distance * 1e3, 2);
     }
     result_.num_poses_used = static_cast<int>(stems_.size());
@@ -1020,7 +1013,7 @@ class HandEyeProblem {
       const int s = it->second;
       const auto [angle, distance] =
           PoseDistance(stems_[s].T_B_E_reported, PoseFromBlock(stems_[s].P.data()));
-      report.robot_correction_deg = angle / kDeg;
+      report.robot_correction_deg = angle * kRadToDeg;
       report.robot_correction_mm = distance * 1e3;
       report.rms_px = stem_count[s] > 0 ? std::sqrt(stem_sum[s] / stem_count[s]) : 0.0;
     }
@@ -1122,7 +1115,7 @@ CalibrationUncertainty CalibrationUncertaintyFromCamchain(const io::Camchain& ca
 void TransformEstimate::SetCovariance(const Eigen::Matrix<double, 6, 6>& c) {
   covariance = c;
   const Eigen::Matrix<double, 6, 1> sigma = c.diagonal().cwiseMax(0.0).cwiseSqrt();
-  rotation_sigma_deg = sigma.head<3>() / kDeg;
+  rotation_sigma_deg = sigma.head<3>() * kRadToDeg;
   translation_sigma_mm = sigma.tail<3>() * 1e3;
 }
 
@@ -1215,7 +1208,7 @@ std::string SummarizeHandEye(const HandEyeResult& r) {
     const Eigen::Vector3d p = t.T.translation() * 1e3;
     s << "  " << name << ": p = [" << io::FormatFixed(p.x(), 2) << ", " << io::FormatFixed(p.y(), 2)
       << ", " << io::FormatFixed(p.z(), 2) << "] mm, rotation "
-      << io::FormatFixed(LogQuaternion(t.T.rotation()).norm() / kDeg, 3)
+      << io::FormatFixed(LogQuaternion(t.T.rotation()).norm() * kRadToDeg, 3)
       << " deg; 1-sigma rotation [" << io::FormatFixed(t.rotation_sigma_deg.x(), 4) << ", "
       << io::FormatFixed(t.rotation_sigma_deg.y(), 4) << ", "
       << io::FormatFixed(t.rotation_sigma_deg.z(), 4) << "] deg, translation ["

@@ -1,9 +1,9 @@
 // Residuals of the hand-eye refinement (docs/handeye.md).
 //
-// Parameter blocks are 7-double poses [qx qy qz qw px py pz] on PoseManifold, as in the
-// dual-spectrum problem (calib/dualspec/residuals.h: PoseFromBlock, PoseToBlock, NewPoseManifold),
-// and the camera's intrinsics in the shared model's layout (held constant: they come from the
-// camchain).
+// Parameter blocks are 7-double poses [qx qy qz qw px py pz] on PoseManifold
+// (estimation/models/geometry/pose_block.h, as every Ceres problem here: right perturbation, so a
+// tangent covariance is that of [phi; p]), and the camera's intrinsics in the shared model's
+// layout (held constant: they come from the camchain).
 //   X      T_H_C0: eye-in-hand T_E_C0, eye-to-hand T_B_C0
 //   Z      T_W_K:  eye-in-hand T_B_K,  eye-to-hand T_E_K
 //   P_i    T_B_E of pose i: the robot's report is a noisy measurement of it (RobotPosePrior)

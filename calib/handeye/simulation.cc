@@ -4,14 +4,10 @@
 
 #include "estimation/io/handeye.h"
 #include "estimation/io/robot_poses.h"
+#include "estimation/models/geometry/angles.h"
 
 namespace dualspec::calib {
-namespace {
-
-constexpr double kPi = 3.14159265358979323846;
-constexpr double kDeg = kPi / 180.0;
-
-}  // namespace
+namespace {}  // namespace
 
 HandEyeSimulation DefaultHandEyeSimulation(HandEyeSetup setup, int num_poses, uint64_t seed,
                                            int thermal_width) {
@@ -62,7 +58,7 @@ std::vector<SimulatedHandEyePose> SampleHandEyePoses(const HandEyeSimulation& si
                           ? sim.Z * view.T_C0_K.inverse() * sim.X.inverse()
                           : sim.X * view.T_C0_K * sim.Z.inverse();
     Eigen::Vector3d n, m;
-    for (int k = 0; k < 3; ++k) n[k] = gauss(rng) * sim.robot_rotation_sigma_deg * kDeg;
+    for (int k = 0; k < 3; ++k) n[k] = gauss(rng) * sim.robot_rotation_sigma_deg * kDegToRad;
     for (int k = 0; k < 3; ++k) m[k] = gauss(rng) * sim.robot_translation_sigma_mm * 1e-3;
     pose.T_B_E_reported = SE3d(pose.T_B_E_true.rotation() * ExpQuaternion(n),
                                Eigen::Vector3d(pose.T_B_E_true.translation() + m));

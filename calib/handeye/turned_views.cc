@@ -3,13 +3,11 @@
 #include <algorithm>
 #include <cmath>
 
+#include "estimation/models/geometry/angles.h"
 #include "estimation/models/geometry/so3.h"
 
 namespace dualspec::calib {
 namespace {
-
-constexpr double kPi = 3.14159265358979323846;
-constexpr double kDeg = kPi / 180.0;
 
 // Rotation angle (rad) and translation along the rotation axis (m) of a motion: both unchanged
 // by conjugation, T -> X T X^-1.
@@ -56,8 +54,8 @@ TurnedViews FindTurnedViews(const std::vector<SE3d>& T_W_H, const std::vector<SE
   std::vector<double> cost[2];
   cost[0].assign(n * n, 0.0);
   cost[1].assign(n * n, 0.0);
-  const double min_pitch_angle = options.min_pitch_angle_deg * kDeg;
-  const double max_pitch_angle = options.max_pitch_angle_deg * kDeg;
+  const double min_pitch_angle = options.min_pitch_angle_deg * kDegToRad;
+  const double max_pitch_angle = options.max_pitch_angle_deg * kDegToRad;
   for (int i = 0; i < n; ++i) {
     for (int j = i + 1; j < n; ++j) {
       const ScrewInvariants a = Invariants(T_W_H[i].inverse() * T_W_H[j]);
@@ -65,7 +63,7 @@ TurnedViews FindTurnedViews(const std::vector<SE3d>& T_W_H, const std::vector<SE
         const SE3d B =
             x == 0 ? T_C0_K[i] * T_C0_K[j].inverse() : T_C0_K[i] * F * T_C0_K[j].inverse();
         const ScrewInvariants b = Invariants(B);
-        double c = std::pow((a.angle - b.angle) / (options.angle_sigma_deg * kDeg), 2);
+        double c = std::pow((a.angle - b.angle) / (options.angle_sigma_deg * kDegToRad), 2);
         const bool axes_defined = std::min(a.angle, b.angle) > min_pitch_angle &&
                                   std::max(a.angle, b.angle) < max_pitch_angle;
         if (axes_defined) c += std::pow((a.pitch - b.pitch) / (1e-3 * options.pitch_sigma_mm), 2);

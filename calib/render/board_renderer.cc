@@ -24,13 +24,11 @@
 #include "estimation/io/csv.h"
 #include "estimation/io/error.h"
 #include "estimation/models/camera/camera.h"
+#include "estimation/models/geometry/angles.h"
 
 namespace dualspec::calib {
 
 namespace {
-
-constexpr double kPi = 3.14159265358979323846;
-constexpr double kDegToRad = kPi / 180.0;
 
 // What a point of the scene is made of. Squares carry their index so that a pixel whose four
 // corners see the same square lies entirely inside it (squares are convex).

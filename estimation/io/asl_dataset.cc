@@ -13,6 +13,7 @@
 #include "estimation/io/error.h"
 #include "estimation/io/numbers.h"
 #include "estimation/io/yaml_util.h"
+#include "estimation/models/geometry/angles.h"
 #include "estimation/models/geometry/so3.h"
 
 namespace dualspec::io {
@@ -113,7 +114,7 @@ bool VoPositionSigmaInRange(double base, double per_metre) {
   return base + per_metre >= kMinVoSigma && base <= kMaxVoSigmaPosition &&
          per_metre <= kMaxVoSigmaPosition;
 }
-bool VoRotationSigmaInRange(double sigma) { return sigma >= kMinVoSigma && sigma <= M_PI; }
+bool VoRotationSigmaInRange(double sigma) { return sigma >= kMinVoSigma && sigma <= kPi; }
 
 CameraSensorConfig ReadCameraSensor(const YamlNode& cam) {
   CameraSensorConfig config;

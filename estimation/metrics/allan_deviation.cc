@@ -9,11 +9,11 @@
 #include <stdexcept>
 
 #include "estimation/io/numbers.h"
+#include "estimation/models/geometry/angles.h"
 
 namespace dualspec {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 // Points used by the fit: past the first decade of cluster sizes (an IMU's anti-alias filter
 // colours the noise there) and with at least this many independent clusters.
 constexpr int64_t kMinFitClusterSize = 10;

@@ -10,12 +10,11 @@
 
 #include "estimation/filter/chi_square.h"
 #include "estimation/io/numbers.h"
+#include "estimation/models/geometry/angles.h"
 #include "estimation/models/geometry/so3.h"
 
 namespace dualspec::metrics {
 namespace {
-
-constexpr double kRadToDeg = 180.0 / M_PI;
 
 double SafeRms(double sum_sq, size_t n) { return n == 0 ? 0.0 : std::sqrt(sum_sq / n); }
 

@@ -10,6 +10,7 @@
 
 #include "estimation/io/csv.h"
 #include "estimation/io/yaml_util.h"
+#include "estimation/models/geometry/angles.h"
 #include "estimation/models/geometry/so3.h"
 #include "estimation/sim/imu_synthesis.h"
 
@@ -41,7 +42,7 @@ SE3d VisibleCameraInImu() {
   return SE3d(R_I_C0, Eigen::Vector3d(0.05, 0.03, 0.0));
 }
 SE3d ThermalCameraInImu() {
-  const double one_degree = 3.14159265358979323846 / 180.0;
+  const double one_degree = kDegToRad;
   const Eigen::Matrix3d R_C0_C1 = ExpSO3(Eigen::Vector3d(0.0, -one_degree, 0.0));
   return SE3d(VisibleCameraInImu().R() * R_C0_C1, Eigen::Vector3d(0.0500473, -0.0300085, 0.002));
 }

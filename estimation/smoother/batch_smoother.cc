@@ -48,9 +48,9 @@ class BatchProblem {
     huber_ = std::make_unique<ceres::HuberLoss>(std::sqrt(gate_));
     for (int c = 0; c < io::kDatasetCameras; ++c) {
       if (dataset.sensors.cams[c])
-        SetPoseBlock(dataset.sensors.cams[c]->T_I_C, extrinsic_[c].data());
+        PoseToBlock(dataset.sensors.cams[c]->T_I_C, extrinsic_[c].data());
       else
-        SetPoseBlock(SE3d(), extrinsic_[c].data());
+        PoseToBlock(SE3d(), extrinsic_[c].data());
     }
     initial_nodes_ = nodes_;
     Build();
@@ -59,7 +59,7 @@ class BatchProblem {
   void Build() {
     const int num_nodes = static_cast<int>(nodes_.size());
     for (int k = 0; k < num_nodes; ++k) {
-      problem_->AddParameterBlock(nodes_[k].pose.data(), kPoseSize, &pose_manifold_);
+      problem_->AddParameterBlock(nodes_[k].pose.data(), kPoseBlockSize, &pose_manifold_);
       problem_->AddParameterBlock(nodes_[k].speed_bias.data(), kSpeedBiasSize);
     }
     problem_->AddResidualBlock(MakeFirstStatePrior(nodes_[0], options_), nullptr,
@@ -353,7 +353,7 @@ class BatchProblem {
   double gate_ = 0.0;
   double recheck_gate_ = 0.0;
   std::shared_ptr<ceres::ParameterBlockOrdering> ordering_;
-  std::array<std::array<double, kPoseSize>, io::kDatasetCameras> extrinsic_;
+  std::array<std::array<double, kPoseBlockSize>, io::kDatasetCameras> extrinsic_;
   std::array<double, io::kDatasetCameras> time_offset_ = {0.0, 0.0};
   std::array<bool, io::kDatasetCameras> extrinsic_estimated_ = {false, false};
   std::array<bool, io::kDatasetCameras> offset_estimated_ = {false, false};

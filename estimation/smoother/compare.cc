@@ -14,6 +14,7 @@
 #include <stdexcept>
 
 #include "estimation/io/numbers.h"
+#include "estimation/models/geometry/angles.h"
 #include "estimation/smoother/smoother_run.h"
 
 namespace dualspec::smoother {
@@ -92,7 +93,7 @@ RpeResult ComputeRpe(const std::vector<io::StampedPose>& estimate,
   }
   if (r.count > 0) {
     r.translation_rms_m = std::sqrt(st / r.count);
-    r.rotation_rms_deg = std::sqrt(sr / r.count) * 180.0 / M_PI;
+    r.rotation_rms_deg = std::sqrt(sr / r.count) * kRadToDeg;
   }
   return r;
 }

@@ -5,9 +5,10 @@
 //
 // Parameter blocks (layouts shared by every residual and the smoothers):
 //   pose        7 doubles [q_x, q_y, q_z, q_w, p_x, p_y, p_z]: R_T_I as an Eigen quaternion (memory
-//               order x, y, z, w) and p_T_I (m). Manifold PoseManifold, tangent [dtheta; dp] with
-//               R = R_est Exp(dtheta) (right perturbation, in I) and p = p_est + dp (in T): the
-//               filters' error-state convention (docs/ekf.md).
+//               order x, y, z, w) and p_T_I (m). Manifold PoseManifold
+//               (estimation/models/geometry/pose_block.h, shared with calib/), tangent
+//               [dtheta; dp] with R = R_est Exp(dtheta) (right perturbation, in I) and
+//               p = p_est + dp (in T): the filters' error-state convention (docs/ekf.md).
 //   speed_bias  9 doubles [v_T_I (m/s, in T), b_g (rad/s), b_a (m/s^2)], Euclidean.
 //   extrinsic   7 doubles T_I_C, same layout and manifold as a pose.
 //   time_offset 1 double td (s): t_imu = t_camera + td (Kalibr's timeshift_cam_imu), so a VO row
@@ -26,14 +27,13 @@
 #include <stdexcept>
 
 #include "estimation/models/geometry/eigen_types.h"
+#include "estimation/models/geometry/pose_block.h"
 #include "estimation/models/geometry/se3.h"
 #include "estimation/models/geometry/so3.h"
 #include "estimation/models/imu/preintegration.h"
 
 namespace dualspec::smoother {
 
-inline constexpr int kPoseSize = 7;
-inline constexpr int kPoseTangentSize = 6;
 inline constexpr int kSpeedBiasSize = 9;
 
 /// Square-root information of a covariance: W with W^T W = covariance^-1 (W = L^-1 for
@@ -67,54 +67,6 @@ Eigen::Matrix<double, N, N> SqrtInformation(const Eigen::Matrix<double, N, N>& c
   return inv_sqrt.asDiagonal() * eig.eigenvectors().transpose() * inv_sigma.asDiagonal();
 }
 
-// Views of the parameter blocks.
-template <typename T>
-Eigen::Quaternion<T> PoseRotation(const T* pose) {
-  return Eigen::Quaternion<T>(pose[3], pose[0], pose[1], pose[2]);
-}
-template <typename T>
-Vec3<T> PosePosition(const T* pose) {
-  return Vec3<T>(pose[4], pose[5], pose[6]);
-}
-/// Writes a pose block (7 doubles) from a transform.
-inline void SetPoseBlock(const SE3d& T_A_B, double* pose) {
-  const Eigen::Quaterniond& q = T_A_B.rotation();
-  pose[0] = q.x();
-  pose[1] = q.y();
-  pose[2] = q.z();
-  pose[3] = q.w();
-  for (int k = 0; k < 3; ++k) pose[4 + k] = T_A_B.translation()[k];
-}
-inline SE3d PoseFromBlock(const double* pose) {
-  return SE3d(PoseRotation(pose), PosePosition(pose));
-}
-
-/// The pose manifold (see the file comment): Plus(x, [dtheta; dp]) = (q Exp(dtheta), p + dp),
-/// Minus(y, x) = [Log(q_x^-1 q_y); p_y - p_x].
-struct PoseManifoldFunctor {
-  template <typename T>
-  bool Plus(const T* x, const T* delta, T* x_plus_delta) const {
-    const Eigen::Quaternion<T> q =
-        PoseRotation(x) * ExpQuaternion(Vec3<T>(delta[0], delta[1], delta[2]));
-    x_plus_delta[0] = q.x();
-    x_plus_delta[1] = q.y();
-    x_plus_delta[2] = q.z();
-    x_plus_delta[3] = q.w();
-    for (int k = 0; k < 3; ++k) x_plus_delta[4 + k] = x[4 + k] + delta[3 + k];
-    return true;
-  }
-  template <typename T>
-  bool Minus(const T* y, const T* x, T* y_minus_x) const {
-    const Vec3<T> phi = LogQuaternion(PoseRotation(x).conjugate() * PoseRotation(y));
-    for (int k = 0; k < 3; ++k) {
-      y_minus_x[k] = phi[k];
-      y_minus_x[3 + k] = y[4 + k] - x[4 + k];
-    }
-    return true;
-  }
-};
-using PoseManifold = ceres::AutoDiffManifold<PoseManifoldFunctor, kPoseSize, kPoseTangentSize>;
-
 /// Preintegrated IMU between consecutive states i and j (9 residuals, order [phi, v, p] of the
 /// preintegration). The measurement is corrected to first order for the biases of state i
 /// through the preintegration's bias Jacobians (PreintegratedImu::Corrected), then
@@ -139,10 +91,10 @@ class ImuPreintegrationResidual {
   template <typename T>
   bool operator()(const T* pose_i, const T* speed_bias_i, const T* pose_j, const T* speed_bias_j,
                   T* residual) const {
-    const Eigen::Quaternion<T> q_i = PoseRotation(pose_i);
-    const Eigen::Quaternion<T> q_j = PoseRotation(pose_j);
-    const Vec3<T> p_i = PosePosition(pose_i);
-    const Vec3<T> p_j = PosePosition(pose_j);
+    const Eigen::Quaternion<T> q_i = PoseBlockRotation(pose_i);
+    const Eigen::Quaternion<T> q_j = PoseBlockRotation(pose_j);
+    const Vec3<T> p_i = PoseBlockTranslation(pose_i);
+    const Vec3<T> p_j = PoseBlockTranslation(pose_j);
     const Eigen::Map<const Vec3<T>> v_i(speed_bias_i);
     const Eigen::Map<const Vec3<T>> v_j(speed_bias_j);
     const Eigen::Map<const Vec3<T>> b_g(speed_bias_i + 3);
@@ -170,8 +122,8 @@ class ImuPreintegrationResidual {
   }
 
   static ceres::CostFunction* Create(const PreintegratedImu& pim) {
-    return new ceres::AutoDiffCostFunction<ImuPreintegrationResidual, 9, kPoseSize, kSpeedBiasSize,
-                                           kPoseSize, kSpeedBiasSize>(
+    return new ceres::AutoDiffCostFunction<ImuPreintegrationResidual, 9, kPoseBlockSize,
+                                           kSpeedBiasSize, kPoseBlockSize, kSpeedBiasSize>(
         new ImuPreintegrationResidual(pim));
   }
 
@@ -251,7 +203,7 @@ class VoPoseResidual {
   template <typename T>
   bool operator()(const T* pose, const T* speed_bias, const T* extrinsic, const T* time_offset,
                   T* residual) const {
-    const Eigen::Quaternion<T> q_T_I = PoseRotation(pose);
+    const Eigen::Quaternion<T> q_T_I = PoseBlockRotation(pose);
     const Eigen::Map<const Vec3<T>> v(speed_bias);
     const Eigen::Map<const Vec3<T>> b_g(speed_bias + 3);
     const Eigen::Map<const Vec3<T>> b_a(speed_bias + 6);
@@ -259,10 +211,10 @@ class VoPoseResidual {
     const Vec3<T> w = gyro_.cast<T>() - b_g;
     const Vec3<T> a = q_T_I * Vec3<T>(accel_.cast<T>() - b_a) + gravity_T_.cast<T>();
     const Eigen::Quaternion<T> q_T_I_s = q_T_I * ExpQuaternion(Vec3<T>(w * s));
-    const Vec3<T> p_T_I_s = PosePosition(pose) + v * s + a * (T(0.5) * s * s);
-    const Eigen::Quaternion<T> q_I_C = PoseRotation(extrinsic);
+    const Vec3<T> p_T_I_s = PoseBlockTranslation(pose) + v * s + a * (T(0.5) * s * s);
+    const Eigen::Quaternion<T> q_I_C = PoseBlockRotation(extrinsic);
     const Eigen::Quaternion<T> q_T_C = q_T_I_s * q_I_C;
-    const Vec3<T> p_T_C = q_T_I_s * PosePosition(extrinsic) + p_T_I_s;
+    const Vec3<T> p_T_C = q_T_I_s * PoseBlockTranslation(extrinsic) + p_T_I_s;
     const Vec3<T> r_rot = LogQuaternion(q_T_C.conjugate() * q_meas_.cast<T>());
     for (int k = 0; k < 3; ++k) {
       residual[k] = r_rot[k] * T(inv_sigma_rot_);
@@ -272,8 +224,8 @@ class VoPoseResidual {
   }
 
   static ceres::CostFunction* Create(const Measurement& m) {
-    return new ceres::AutoDiffCostFunction<VoPoseResidual, 6, kPoseSize, kSpeedBiasSize, kPoseSize,
-                                           1>(new VoPoseResidual(m));
+    return new ceres::AutoDiffCostFunction<VoPoseResidual, 6, kPoseBlockSize, kSpeedBiasSize,
+                                           kPoseBlockSize, 1>(new VoPoseResidual(m));
   }
 
  private:
@@ -299,14 +251,14 @@ class PosePriorResidual {
   template <typename T>
   bool operator()(const T* pose, T* residual) const {
     Eigen::Matrix<T, 6, 1> e;
-    e.template head<3>() = LogQuaternion(q_0_.conjugate().cast<T>() * PoseRotation(pose));
-    e.template tail<3>() = PosePosition(pose) - p_0_.cast<T>();
+    e.template head<3>() = LogQuaternion(q_0_.conjugate().cast<T>() * PoseBlockRotation(pose));
+    e.template tail<3>() = PoseBlockTranslation(pose) - p_0_.cast<T>();
     Eigen::Map<Eigen::Matrix<T, 6, 1>> out(residual);
     out = sqrt_information_.cast<T>() * e;
     return true;
   }
   static ceres::CostFunction* Create(const SE3d& prior, const Matrix6d& covariance) {
-    return new ceres::AutoDiffCostFunction<PosePriorResidual, 6, kPoseSize>(
+    return new ceres::AutoDiffCostFunction<PosePriorResidual, 6, kPoseBlockSize>(
         new PosePriorResidual(prior, covariance));
   }
 
@@ -329,8 +281,8 @@ class StatePriorResidual {
   template <typename T>
   bool operator()(const T* pose, const T* speed_bias, T* residual) const {
     Eigen::Matrix<T, 15, 1> e;
-    e.template head<3>() = LogQuaternion(q_0_.conjugate().cast<T>() * PoseRotation(pose));
-    e.template segment<3>(3) = PosePosition(pose) - p_0_.cast<T>();
+    e.template head<3>() = LogQuaternion(q_0_.conjugate().cast<T>() * PoseBlockRotation(pose));
+    e.template segment<3>(3) = PoseBlockTranslation(pose) - p_0_.cast<T>();
     for (int k = 0; k < 9; ++k) e[6 + k] = speed_bias[k] - T(speed_bias_0_[k]);
     Eigen::Map<Eigen::Matrix<T, 15, 1>> out(residual);
     out = sqrt_information_.cast<T>() * e;
@@ -338,7 +290,7 @@ class StatePriorResidual {
   }
   static ceres::CostFunction* Create(const SE3d& pose, const Vector9d& speed_bias,
                                      const Matrix15d& covariance) {
-    return new ceres::AutoDiffCostFunction<StatePriorResidual, 15, kPoseSize, kSpeedBiasSize>(
+    return new ceres::AutoDiffCostFunction<StatePriorResidual, 15, kPoseBlockSize, kSpeedBiasSize>(
         new StatePriorResidual(pose, speed_bias, covariance));
   }
 
@@ -367,8 +319,8 @@ class MarginalPriorResidual {
   template <typename T>
   bool operator()(const T* pose, const T* speed_bias, T* residual) const {
     Eigen::Matrix<T, 15, 1> d;
-    d.template head<3>() = LogQuaternion(q_lin_.conjugate().cast<T>() * PoseRotation(pose));
-    d.template segment<3>(3) = PosePosition(pose) - p_lin_.cast<T>();
+    d.template head<3>() = LogQuaternion(q_lin_.conjugate().cast<T>() * PoseBlockRotation(pose));
+    d.template segment<3>(3) = PoseBlockTranslation(pose) - p_lin_.cast<T>();
     for (int k = 0; k < 9; ++k) d[6 + k] = speed_bias[k] - T(speed_bias_lin_[k]);
     Eigen::Map<Eigen::Matrix<T, 15, 1>> out(residual);
     out = sqrt_information_.cast<T>() * d + offset_.cast<T>();
@@ -376,7 +328,8 @@ class MarginalPriorResidual {
   }
   static ceres::CostFunction* Create(const SE3d& pose_lin, const Vector9d& speed_bias_lin,
                                      const Matrix15d& sqrt_information, const Vector15d& offset) {
-    return new ceres::AutoDiffCostFunction<MarginalPriorResidual, 15, kPoseSize, kSpeedBiasSize>(
+    return new ceres::AutoDiffCostFunction<MarginalPriorResidual, 15, kPoseBlockSize,
+                                           kSpeedBiasSize>(
         new MarginalPriorResidual(pose_lin, speed_bias_lin, sqrt_information, offset));
   }
 

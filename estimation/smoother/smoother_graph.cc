@@ -11,6 +11,7 @@
 #include <utility>
 
 #include "estimation/io/numbers.h"
+#include "estimation/models/geometry/angles.h"
 
 namespace dualspec::smoother {
 namespace {
@@ -235,8 +236,8 @@ SmootherGraph BuildGraph(const io::AslDataset& dataset, int64_t t_start_ns,
 filter::NavState NodeBlocks::State(int64_t t_ns) const {
   filter::NavState s;
   s.t_ns = t_ns;
-  s.R_T_I = PoseRotation(pose.data()).normalized().toRotationMatrix();
-  s.p_T_I = PosePosition(pose.data());
+  s.R_T_I = PoseBlockRotation(pose.data()).normalized().toRotationMatrix();
+  s.p_T_I = PoseBlockTranslation(pose.data());
   s.v_T_I = Eigen::Vector3d(speed_bias[0], speed_bias[1], speed_bias[2]);
   s.bias.b_g = Eigen::Vector3d(speed_bias[3], speed_bias[4], speed_bias[5]);
   s.bias.b_a = Eigen::Vector3d(speed_bias[6], speed_bias[7], speed_bias[8]);
@@ -244,7 +245,7 @@ filter::NavState NodeBlocks::State(int64_t t_ns) const {
 }
 
 void NodeBlocks::Set(const filter::NavState& s) {
-  SetPoseBlock(SE3d(s.R_T_I, s.p_T_I), pose.data());
+  PoseToBlock(SE3d(s.R_T_I, s.p_T_I), pose.data());
   for (int k = 0; k < 3; ++k) {
     speed_bias[k] = s.v_T_I[k];
     speed_bias[3 + k] = s.bias.b_g[k];
@@ -444,7 +445,6 @@ std::string FormatCalibrationYaml(const SmootherResult& result) {
 }
 
 std::string SummarizeCalibration(const SmootherResult& result) {
-  constexpr double kDeg = 180.0 / 3.14159265358979323846;
   std::string text;
   char line[256];
   for (int c = 0; c < io::kDatasetCameras; ++c) {
@@ -454,8 +454,8 @@ std::string SummarizeCalibration(const SmootherResult& result) {
       std::snprintf(line, sizeof(line),
                     "  T_I_C%d estimated: p [%.4f %.4f %.4f] m (1-sigma %.2f %.2f %.2f mm), "
                     "rotation 1-sigma %.3f %.3f %.3f deg\n",
-                    c, p.x(), p.y(), p.z(), 1e3 * s[3], 1e3 * s[4], 1e3 * s[5], kDeg * s[0],
-                    kDeg * s[1], kDeg * s[2]);
+                    c, p.x(), p.y(), p.z(), 1e3 * s[3], 1e3 * s[4], 1e3 * s[5], kRadToDeg * s[0],
+                    kRadToDeg * s[1], kRadToDeg * s[2]);
       text += line;
     }
     if (result.time_offset_estimated[c]) {

@@ -112,7 +112,7 @@ SmootherGraph BuildGraph(const io::AslDataset& dataset, int64_t t_start_ns,
 
 /// The parameter blocks of one node (residuals.h layouts).
 struct NodeBlocks {
-  std::array<double, kPoseSize> pose;
+  std::array<double, kPoseBlockSize> pose;
   std::array<double, kSpeedBiasSize> speed_bias;
 
   filter::NavState State(int64_t t_ns) const;

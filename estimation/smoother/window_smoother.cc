@@ -70,8 +70,8 @@ struct WindowSmoother::Impl {
     gate = filter::ChiSquareQuantile(o.gate_probability, 6.0);
     huber = std::make_unique<ceres::HuberLoss>(std::sqrt(gate));
     for (int c = 0; c < io::kDatasetCameras; ++c) {
-      SetPoseBlock(ds.sensors.cams[c] ? ds.sensors.cams[c]->T_I_C : SE3d(), extrinsic[c].data());
-      problem->AddParameterBlock(extrinsic[c].data(), kPoseSize, &pose_manifold);
+      PoseToBlock(ds.sensors.cams[c] ? ds.sensors.cams[c]->T_I_C : SE3d(), extrinsic[c].data());
+      problem->AddParameterBlock(extrinsic[c].data(), kPoseBlockSize, &pose_manifold);
       problem->SetParameterBlockConstant(extrinsic[c].data());
       problem->AddParameterBlock(&time_offset[c], 1);
       problem->SetParameterBlockConstant(&time_offset[c]);
@@ -105,7 +105,7 @@ struct WindowSmoother::Impl {
     }
     node.initial = *node.blocks;
     NodeBlocks& b = *node.blocks;
-    problem->AddParameterBlock(b.pose.data(), kPoseSize, &pose_manifold);
+    problem->AddParameterBlock(b.pose.data(), kPoseBlockSize, &pose_manifold);
     problem->AddParameterBlock(b.speed_bias.data(), kSpeedBiasSize);
     if (window.empty()) {
       node.prior = problem->AddResidualBlock(MakeFirstStatePrior(b, options), nullptr,
@@ -305,7 +305,7 @@ struct WindowSmoother::Impl {
   std::unique_ptr<ceres::HuberLoss> huber;
   std::unique_ptr<ceres::Problem> problem;
   double gate = 0.0;
-  std::array<std::array<double, kPoseSize>, io::kDatasetCameras> extrinsic;
+  std::array<std::array<double, kPoseBlockSize>, io::kDatasetCameras> extrinsic;
   std::array<double, io::kDatasetCameras> time_offset = {0.0, 0.0};
   std::deque<WindowNode> window;
 };

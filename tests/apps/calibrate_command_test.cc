@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "estimation/io/camchain.h"
+#include "estimation/models/geometry/angles.h"
 #include "test_support.h"
 
 namespace dualspec {
@@ -282,7 +283,7 @@ TEST(CalibrateCommandTest, RecoversTheSimulatedRig) {
   }
   if (truth.rig.cameras.size() == 2) {
     const auto [angle, distance] = PoseDistance(estimate.rig.T_Ci_C0[1], truth.rig.T_Ci_C0[1]);
-    EXPECT_LT(angle * 180.0 / 3.14159265358979323846, 0.2);
+    EXPECT_LT(angle * kRadToDeg, 0.2);
     EXPECT_LT(distance, 0.002);
   }
 }

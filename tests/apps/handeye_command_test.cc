@@ -13,6 +13,7 @@
 #include "estimation/io/csv.h"
 #include "estimation/io/handeye.h"
 #include "estimation/io/robot_poses.h"
+#include "estimation/models/geometry/angles.h"
 #include "test_support.h"
 
 namespace dualspec {
@@ -21,8 +22,6 @@ namespace {
 namespace fs = std::filesystem;
 using ::dualspec::testing::RunTool;
 using ::dualspec::testing::ToolRun;
-
-constexpr double kDeg = 3.14159265358979323846 / 180.0;
 
 /// One rendered set per test process (rendering dominates the run time). The folder is named
 /// after the first test that asks for it: ctest runs the tests as parallel processes, which must
@@ -66,7 +65,7 @@ TEST(HandEyeCommand, SolvesARenderedSet) {
        {std::make_pair(result.camera0, truth.camera0),
         std::make_pair(result.camera1, truth.camera1), std::make_pair(result.board, truth.board)}) {
     const auto [angle, distance] = PoseDistance(estimate.T, reference.T);
-    EXPECT_LT(angle / kDeg, 4 * estimate.sigma_rotation_deg.norm());
+    EXPECT_LT(angle * kRadToDeg, 4 * estimate.sigma_rotation_deg.norm());
     EXPECT_LT(distance * 1e3, 4 * estimate.sigma_translation_mm.norm());
     EXPECT_GT(estimate.sigma_rotation_deg.minCoeff(), 0.0);
     EXPECT_LT(estimate.sigma_rotation_deg.maxCoeff(), 0.05);

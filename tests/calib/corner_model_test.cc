@@ -2,6 +2,7 @@
 // independently of the model: a supersampled ideal checker corner, blurred with OpenCV's Gaussian
 // filter and averaged over each pixel's area.
 #include "calib/detect/corner_model.h"
+#include "estimation/models/geometry/angles.h"
 
 #include <gtest/gtest.h>
 
@@ -15,8 +16,6 @@
 
 namespace dualspec::calib {
 namespace {
-
-constexpr double kPi = 3.14159265358979323846;
 
 struct RenderedCorner {
   Eigen::Vector2d corner;  ///< pixel coordinates, pixel centres at integers
@@ -86,7 +85,7 @@ RenderedCorner SquareCorner() {
 RenderedCorner SkewedCorner() {
   RenderedCorner c;
   c.corner = Eigen::Vector2d(14.62, 15.43);
-  const double a1 = 0.35, a2 = a1 + 68.0 * kPi / 180.0;
+  const double a1 = 0.35, a2 = a1 + 68.0 * kDegToRad;
   c.edge1 = Eigen::Vector2d(std::cos(a1), std::sin(a1));
   c.edge2 = Eigen::Vector2d(std::cos(a2), std::sin(a2));
   c.blur_sigma_px = 1.1;
@@ -148,7 +147,7 @@ TEST(FitCornerModel, RecoversANoiselessRenderedCorner) {
     EXPECT_NEAR(fit.blur_sigma, c.blur_sigma_px, 0.03);
     EXPECT_NEAR(fit.contrast, c.contrast, 1.0);
     const double angle =
-        std::acos(std::abs(c.edge1.normalized().dot(c.edge2.normalized()))) * 180.0 / kPi;
+        std::acos(std::abs(c.edge1.normalized().dot(c.edge2.normalized()))) * kRadToDeg;
     EXPECT_NEAR(fit.edge_angle_deg, angle, 0.3);
   }
 }

@@ -13,12 +13,11 @@
 #include "calib/dualspec/problem.h"
 #include "calib/dualspec/residuals.h"
 #include "calib/dualspec/synthetic_observations.h"
+#include "estimation/models/geometry/angles.h"
 #include "estimation/models/geometry/so3.h"
 
 namespace dualspec::calib {
 namespace {
-
-constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
 
 CheckerboardSpec Board(int cols = 9, int rows = 6) { return {cols, rows, 0.03}; }
 

@@ -1,6 +1,7 @@
 // Closed-form hand-eye: exact on noise-free data (AX=XB Park-Martin, AX=ZB Shah, both setups),
 // motion-pair selection, and the degeneracy errors that say which motion to add.
 #include "calib/handeye/closed_form.h"
+#include "estimation/models/geometry/angles.h"
 
 #include <gtest/gtest.h>
 
@@ -10,8 +11,6 @@
 
 namespace dualspec::calib {
 namespace {
-
-constexpr double kDeg = 3.14159265358979323846 / 180.0;
 
 struct Chain {
   std::vector<SE3d> T_W_H, T_C_K;
@@ -55,10 +54,10 @@ TEST(HandEyeClosedForm, CloseUnderRobotNoise) {
   const Chain chain = FromSimulation(sim, true);
   const auto pairs = SelectMotionPairs(chain.T_W_H, {}, "flange", nullptr);
   const SE3d X = SolveAxXbParkMartin(chain.T_W_H, chain.T_C_K, pairs);
-  EXPECT_LT(PoseDistance(X, sim.X).first, 0.02 * kDeg);
+  EXPECT_LT(PoseDistance(X, sim.X).first, 0.02 * kDegToRad);
   EXPECT_LT(PoseDistance(X, sim.X).second, 0.5e-3);
   const AxZbSolution shah = SolveAxZbShah(chain.T_W_H, chain.T_C_K);
-  EXPECT_LT(PoseDistance(shah.X, sim.X).first, 0.05 * kDeg);
+  EXPECT_LT(PoseDistance(shah.X, sim.X).first, 0.05 * kDegToRad);
   EXPECT_LT(PoseDistance(shah.X, sim.X).second, 1e-3);
 }
 
@@ -67,7 +66,7 @@ std::vector<SE3d> Motions(const std::vector<std::pair<Eigen::Vector3d, double>>&
   std::vector<SE3d> poses;
   for (size_t i = 0; i < rotations.size(); ++i) {
     poses.push_back(SE3d(ExpQuaternion(Eigen::Vector3d(rotations[i].first.normalized() *
-                                                       rotations[i].second * kDeg)),
+                                                       rotations[i].second * kDegToRad)),
                          Eigen::Vector3d(0.4 + 0.05 * i, 0.1 * std::sin(i), 0.3)));
   }
   return poses;

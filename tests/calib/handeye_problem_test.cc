@@ -3,6 +3,7 @@
 // setups, the thermal camera chained through T_C1_C0 (held and refined), robot noise kept out of
 // the camera, bad input.
 #include "calib/handeye/problem.h"
+#include "estimation/models/geometry/angles.h"
 
 #include <gtest/gtest.h>
 
@@ -25,14 +26,12 @@
 namespace dualspec::calib {
 namespace {
 
-constexpr double kDeg = 3.14159265358979323846 / 180.0;
-
 /// Error of an estimate in its [phi; p] parameterisation (R_true = R Exp(phi)), divided by the
 /// reported sigmas.
 Eigen::Matrix<double, 6, 1> NormalizedError(const TransformEstimate& e, const SE3d& truth) {
   Eigen::Matrix<double, 6, 1> d;
   d.head<3>() =
-      LogQuaternion(Eigen::Quaterniond(e.T.rotation().conjugate() * truth.rotation())) / kDeg;
+      LogQuaternion(Eigen::Quaterniond(e.T.rotation().conjugate() * truth.rotation())) * kRadToDeg;
   d.tail<3>() = (truth.translation() - e.T.translation()) * 1e3;
   Eigen::Matrix<double, 6, 1> sigma;
   sigma << e.rotation_sigma_deg, e.translation_sigma_mm;
@@ -67,7 +66,7 @@ SigmaConsistency MeasureSigmaConsistency(const HandEyeOptions& options, const st
     sum_translation += e.tail<3>().squaredNorm();
     n += 3;
     const auto [angle, distance] = PoseDistance(r.camera0.T, sim.X);
-    c.worst_rotation_deg = std::max(c.worst_rotation_deg, angle / kDeg);
+    c.worst_rotation_deg = std::max(c.worst_rotation_deg, angle * kRadToDeg);
     c.worst_translation_mm = std::max(c.worst_translation_mm, distance * 1e3);
     EXPECT_NEAR(r.noise_sigma_px[0], 0.15, 0.02) << seed;
     if (options.estimate_robot_noise) {
@@ -147,7 +146,7 @@ TEST(HandEyeProblem, EyeToHand) {
   EXPECT_LT(e.cwiseAbs().maxCoeff(), 4.0) << e.transpose();
   const Eigen::Matrix<double, 6, 1> b = NormalizedError(r.board, sim.Z);
   EXPECT_LT(b.cwiseAbs().maxCoeff(), 4.0) << b.transpose();
-  EXPECT_LT(PoseDistance(r.camera0.T, sim.X).first, 0.05 * kDeg);
+  EXPECT_LT(PoseDistance(r.camera0.T, sim.X).first, 0.05 * kDegToRad);
   EXPECT_LT(PoseDistance(r.camera0.T, sim.X).second, 1.0e-3);
   EXPECT_EQ(r.hand_frame(), "B");
 }
@@ -218,7 +217,7 @@ TEST(HandEyeProblem, HeldExtrinsicUncertaintyReachesTheChainWithoutThermalViews)
   std::mt19937_64 rng(32);
   HandEyeInput input = SyntheticHandEyeInput(sim, SampleHandEyePoses(sim), 0.15, &rng);
   Eigen::Matrix<double, 6, 6> C_E = Eigen::Matrix<double, 6, 6>::Zero();
-  C_E.diagonal() << Eigen::Vector3d::Constant(std::pow(0.05 * kDeg, 2)),
+  C_E.diagonal() << Eigen::Vector3d::Constant(std::pow(0.05 * kDegToRad, 2)),
       Eigen::Vector3d::Constant(std::pow(0.5e-3, 2));
   input.calibration_uncertainty.T_C1_C0 = C_E;
   HandEyeOptions options;
@@ -348,7 +347,7 @@ TEST(HandEyeProblem, SigmasIncludeTheCamchainsUncertainty) {
       params += Draw(input.calibration_uncertainty.intrinsics[c], &rng);
     }
     Eigen::Matrix<double, 6, 6> C_E = Eigen::Matrix<double, 6, 6>::Zero();
-    C_E.diagonal() << Eigen::Vector3d::Constant(std::pow(0.05 * kDeg, 2)),
+    C_E.diagonal() << Eigen::Vector3d::Constant(std::pow(0.05 * kDegToRad, 2)),
         Eigen::Vector3d::Constant(std::pow(0.5e-3, 2));
     input.calibration_uncertainty.T_C1_C0 = C_E;
     const SE3d T_C1_C0_true = sim.set.rig.T_Ci_C0[1];
@@ -511,7 +510,7 @@ std::pair<double, double> BestOpenCvErrors(const HandEyeInput& input, const SE3d
     cv::cv2eigen(R, Re);
     cv::cv2eigen(t, te);
     const auto [angle, distance] = PoseDistance(SE3d(Eigen::Matrix3d(ProjectToSO3(Re)), te), truth);
-    best_r = std::min(best_r, angle / kDeg);
+    best_r = std::min(best_r, angle * kRadToDeg);
     best_t = std::min(best_t, distance * 1e3);
   }
   return {best_r, best_t};
@@ -536,7 +535,7 @@ TEST(HandEyeProblem, HalvesTheBestOpenCvErrorAtRealCornerNoise) {
     options.robot_translation_sigma_mm = 0.1;
     const HandEyeResult r = SolveHandEye(input, options);
     const auto [angle, distance] = PoseDistance(r.camera0.T, sim.X);
-    ours_r += std::pow(angle / kDeg, 2);
+    ours_r += std::pow(angle * kRadToDeg, 2);
     ours_t += std::pow(distance * 1e3, 2);
     const auto [best_r, best_t] = BestOpenCvErrors(input, sim.X);
     cv_r += best_r * best_r;
@@ -615,8 +614,9 @@ TEST(HandEyeProblem, RotationsAboutOneAxisOnlyAreRejected) {
   const Camera camera = *Camera::Create(sim.set.rig.cameras[0]);
   for (int i = 0; i < 6; ++i) {
     const std::string stem = "pose_" + std::to_string(i);
-    const SE3d T_B_E = T_B_E0 * SE3d(ExpQuaternion(Eigen::Vector3d(0, 0, (i - 2.5) * 4 * kDeg)),
-                                     Eigen::Vector3d(0.01 * i, 0, 0));
+    const SE3d T_B_E =
+        T_B_E0 * SE3d(ExpQuaternion(Eigen::Vector3d(0, 0, (i - 2.5) * 4 * kDegToRad)),
+                      Eigen::Vector3d(0.01 * i, 0, 0));
     input.robot_poses.push_back({stem, T_B_E});
     const SE3d T_C0_K = sim.X.inverse() * T_B_E.inverse() * sim.Z;
     HandEyeView view;

@@ -18,13 +18,13 @@
 #include "calib/handeye/problem.h"
 #include "estimation/io/board.h"
 #include "estimation/io/yaml_util.h"
+#include "estimation/models/geometry/angles.h"
 #include "tests/test_support.h"
 
 namespace dualspec::calib {
 namespace {
 
 namespace fs = std::filesystem;
-constexpr double kDeg = 3.14159265358979323846 / 180.0;
 
 /// A ViSP pose vector [tx ty tz tux tuy tuz] (m, theta-u rad) as T.
 SE3d FromVispPose(const Eigen::Matrix<double, 6, 1>& v) {
@@ -79,7 +79,7 @@ std::vector<io::RobotPose> RobotPoses(const fs::path& dir) {
 
 void Report(const char* what, const SE3d& estimate, const SE3d& reference, const HandEyeResult& r) {
   const auto [angle, distance] = PoseDistance(estimate, reference);
-  std::cout << what << ": " << angle / kDeg << " deg, " << distance * 1e3
+  std::cout << what << ": " << angle * kRadToDeg << " deg, " << distance * 1e3
             << " mm from the reference; sigma " << r.camera0.rotation_sigma_deg.transpose()
             << " deg, " << r.camera0.translation_sigma_mm.transpose() << " mm; residual RMS "
             << r.rms_px[0] << " px; robot corrections RMS " << r.robot_rotation_rms_deg << " deg / "
@@ -127,7 +127,7 @@ SE3d VispReferenceEMc() {
 /// The reference is within 3 sigma of the estimate on every axis (phi: R_ref = R Exp(phi)).
 void ExpectWithinThreeSigma(const TransformEstimate& estimate, const SE3d& reference) {
   const Eigen::Vector3d phi =
-      LogQuaternion(estimate.T.rotation().conjugate() * reference.rotation()) / kDeg;
+      LogQuaternion(estimate.T.rotation().conjugate() * reference.rotation()) * kRadToDeg;
   const Eigen::Vector3d dp = (reference.translation() - estimate.T.translation()) * 1e3;
   for (int k = 0; k < 3; ++k) {
     EXPECT_LT(std::abs(phi[k]), 3 * estimate.rotation_sigma_deg[k]) << "axis " << k;
@@ -150,7 +150,7 @@ TEST(HandEyeRealData, VispFrankaEyeInHand) {
   Report("  closed form AX=XB (Park-Martin)", r.X_park, eMc, r);
   Report("  closed form AX=ZB (Shah)", r.X_shah, eMc, r);
   const auto [angle, distance] = PoseDistance(r.camera0.T, eMc);
-  EXPECT_LT(angle / kDeg, 0.46);
+  EXPECT_LT(angle * kRadToDeg, 0.46);
   EXPECT_LT(distance * 1e3, 5.4);
 }
 
@@ -165,7 +165,7 @@ TEST(HandEyeRealData, VispFrankaEyeInHandWithTheRobotSigmasEstimated) {
       SolveWithRobotSigmasEstimated(input, eMc, "ViSP eye-in-hand T_E_C0, robot sigmas estimated");
   EXPECT_TRUE(r.robot_sigmas_estimated);
   const auto [angle, distance] = PoseDistance(r.camera0.T, eMc);
-  EXPECT_LT(angle / kDeg, 0.46);
+  EXPECT_LT(angle * kRadToDeg, 0.46);
   EXPECT_LT(distance * 1e3, 5.4);
   ExpectWithinThreeSigma(r.camera0, eMc);
   // Converged: the estimated sigmas explain the robot corrections.
@@ -243,7 +243,7 @@ TEST(HandEyeRealData, VispFrankaEyeToHandAprilTag) {
   // (measured 0.15 deg / 0.65 mm; with the set's factory camera file, no distortion, the rotation
   // was 0.64 deg off).
   const auto [angle, distance] = PoseDistance(r.camera0.T, rMc);
-  EXPECT_LT(angle / kDeg, 0.51);
+  EXPECT_LT(angle * kRadToDeg, 0.51);
   EXPECT_LT(distance * 1e3, 2.35);
 }
 
@@ -255,7 +255,7 @@ TEST(HandEyeRealData, VispFrankaEyeToHandWithTheRobotSigmasEstimated) {
   const HandEyeResult r =
       SolveWithRobotSigmasEstimated(input, rMc, "ViSP eye-to-hand T_B_C0, robot sigmas estimated");
   const auto [angle, distance] = PoseDistance(r.camera0.T, rMc);
-  EXPECT_LT(angle / kDeg, 0.51);
+  EXPECT_LT(angle * kRadToDeg, 0.51);
   EXPECT_LT(distance * 1e3, 2.35);
   ExpectWithinThreeSigma(r.camera0, rMc);
 }

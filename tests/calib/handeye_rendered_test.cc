@@ -12,12 +12,11 @@
 #include "calib/handeye/problem.h"
 #include "calib/handeye/simulation.h"
 #include "estimation/io/robot_poses.h"
+#include "estimation/models/geometry/angles.h"
 #include "tests/test_support.h"
 
 namespace dualspec::calib {
 namespace {
-
-constexpr double kDeg = 3.14159265358979323846 / 180.0;
 
 struct RenderedRun {
   HandEyeSimulation sim;
@@ -45,7 +44,7 @@ struct Errors {
 
 Errors ErrorOf(const SE3d& estimate, const SE3d& truth) {
   const auto [angle, distance] = PoseDistance(estimate, truth);
-  return {angle / kDeg, distance * 1e3};
+  return {angle * kRadToDeg, distance * 1e3};
 }
 
 /// OpenCV's five methods on the visible detections (solvePnP with the true intrinsics) and the

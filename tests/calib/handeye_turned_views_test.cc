@@ -2,6 +2,7 @@
 // from the other end are found from the robot motion alone and turned back, so that SolveHandEye
 // gives the same answer as with consistent numbering.
 #include "calib/handeye/turned_views.h"
+#include "estimation/models/geometry/angles.h"
 
 #include <gtest/gtest.h>
 
@@ -13,8 +14,6 @@
 
 namespace dualspec::calib {
 namespace {
-
-constexpr double kDeg = 3.14159265358979323846 / 180.0;
 
 HandEyeSimulation SymmetricBoardSimulation(HandEyeSetup setup, int thermal_width, uint64_t seed) {
   HandEyeSimulation sim = DefaultHandEyeSimulation(setup, 20, seed, thermal_width);
@@ -137,7 +136,7 @@ TEST(SolveHandEye, TurnsBackTheViewsOfASymmetricBoard) {
     for (size_t v = 0; v < r.views.size(); ++v)
       EXPECT_EQ(r.views[v].turned_180, turn.count(static_cast<int>(v)) == 1) << "view " << v;
     const auto [rotation, translation] = PoseDistance(r.camera0.T, reference.camera0.T);
-    EXPECT_LT(rotation, 1e-6 * kDeg);
+    EXPECT_LT(rotation, 1e-6 * kDegToRad);
     EXPECT_LT(translation, 1e-9);
     EXPECT_NEAR(r.rms_px[0], reference.rms_px[0], 1e-9);
     ASSERT_FALSE(r.warnings.empty());
@@ -148,7 +147,7 @@ TEST(SolveHandEye, TurnsBackTheViewsOfASymmetricBoard) {
     try {
       const HandEyeResult blind = SolveHandEye(renumbered, {});
       wrong = blind.rms_px[0] > 10.0 * reference.rms_px[0] ||
-              PoseDistance(blind.camera0.T, sim.X).first > 1.0 * kDeg;
+              PoseDistance(blind.camera0.T, sim.X).first > 1.0 * kDegToRad;
     } catch (const HandEyeInputError&) {
       // also an acceptable outcome: refused
     }

@@ -18,6 +18,7 @@
 #include "calib/dualspec/model_error.h"
 #include "calib/dualspec/problem.h"
 #include "calib/render/board_renderer.h"
+#include "estimation/models/geometry/angles.h"
 #include "estimation/models/geometry/so3.h"
 #include "tests/test_support.h"
 
@@ -119,7 +120,7 @@ CaseFigures RunCase(const RenderedCase& c, const fs::path& scratch) {
   }
   EXPECT_TRUE(result.has_extrinsic) << c.name;
   const SE3d error = result.T_C1_C0 * sim.rig.T_Ci_C0[1].inverse();
-  figures.extrinsic_angle_deg = LogQuaternion(error.rotation()).norm() * 180.0 / M_PI;
+  figures.extrinsic_angle_deg = LogQuaternion(error.rotation()).norm() * kRadToDeg;
   figures.extrinsic_distance_mm =
       1e3 * (result.T_C1_C0.translation() - sim.rig.T_Ci_C0[1].translation()).norm();
   // The covariance is of [phi; p] with R_true = R_est Exp(phi).

@@ -1,5 +1,6 @@
 // TUM trajectories: exact ns round trip, x,y,z,w quaternion order, malformed input.
 #include "estimation/io/tum.h"
+#include "estimation/models/geometry/angles.h"
 
 #include <gtest/gtest.h>
 
@@ -50,7 +51,7 @@ TEST(Tum, RoundTripKeepsNanosecondsExactly) {
 TEST(Tum, WritesSecondsWithNineDecimalsAndXyzwOrder) {
   const auto dir = dualspec::testing::ScratchDir("tum");
   // 90 degrees about z: q = (w, x, y, z) = (cos 45, 0, 0, sin 45).
-  const Eigen::Quaterniond q(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ()));
+  const Eigen::Quaterniond q(Eigen::AngleAxisd(kPi / 2, Eigen::Vector3d::UnitZ()));
   WriteTum(dir / "t.tum", {{1500000000, SE3d(q, Eigen::Vector3d(1, 2, 3))}});
   const std::string text = ReadText(dir / "t.tum");
   EXPECT_EQ(text, "# timestamp tx ty tz qx qy qz qw\n1.500000000 1 2 3 0 0 " +

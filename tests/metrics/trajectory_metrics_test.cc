@@ -1,5 +1,6 @@
 // ATE and NEES of known inputs, ground-truth interpolation, the chi-square band of a mean.
 #include "estimation/metrics/trajectory_metrics.h"
+#include "estimation/models/geometry/angles.h"
 
 #include <gtest/gtest.h>
 
@@ -16,7 +17,6 @@ namespace dualspec::metrics {
 namespace {
 
 constexpr int64_t kMs = 1000000;
-constexpr double kDeg = M_PI / 180.0;
 
 // Ground truth at 100 Hz: constant velocity and constant body rate, so interpolation is exact in
 // position (linear) and attitude (slerp of a constant-rate rotation).
@@ -66,8 +66,9 @@ TEST(Ate, ConstantOffsetsGiveTheirSize) {
   estimate.push_back({truth.front().t_ns - 5 * kMs, SE3d()});
   for (size_t k = 0; k + 1 < truth.size(); ++k) {
     const io::GroundTruthState g = gt.At(truth[k].t_ns + 5 * kMs);
-    estimate.push_back({g.t_ns, SE3d(g.T_T_I.rotation() * ExpQuaternion<double>(2.0 * kDeg * axis),
-                                     g.T_T_I.translation() + Eigen::Vector3d(0.03, -0.04, 0.0))});
+    estimate.push_back(
+        {g.t_ns, SE3d(g.T_T_I.rotation() * ExpQuaternion<double>(2.0 * kDegToRad * axis),
+                      g.T_T_I.translation() + Eigen::Vector3d(0.03, -0.04, 0.0))});
   }
   estimate.push_back({truth.back().t_ns + 5 * kMs, SE3d()});
   const AteResult ate = ComputeAte(estimate, gt);

@@ -1,6 +1,7 @@
 // Camera models: one typed test over every templated model (basalt-headers style), each run on
 // several realistic lenses, plus tests of the runtime Camera and the rig checks.
 #include "estimation/models/camera/camera.h"
+#include "estimation/models/geometry/angles.h"
 
 #include <ceres/jet.h>
 #include <gtest/gtest.h>
@@ -21,8 +22,6 @@
 namespace dualspec {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
-
 struct Lens {
   std::string name;
   std::vector<double> params;  ///< the model's kNumParams values
@@ -38,7 +37,7 @@ struct RadtanTraits {
   using Model = PinholeRadtan<T>;
   /// Widest sample angle: at 70 degrees the strong lenses already reach 1e5 px, and beyond,
   /// double round-off of the pixel (1e7 px) dominates any difference quotient.
-  static constexpr double kWidestSampleAngle = 70.0 * kPi / 180.0;
+  static constexpr double kWidestSampleAngle = 70.0 * kDegToRad;
 
   static std::vector<Lens> Lenses() {
     return {
@@ -208,7 +207,7 @@ std::vector<Eigen::Vector3d> SamplePoints(const Lens& lens, int count, bool fron
   std::uniform_real_distribution<double> distance(0.2, 20.0);
   std::uniform_real_distribution<double> azimuth(-kPi, kPi);
   const double max_angle = std::min({0.95 * model.max_valid_angle(), Traits::kWidestSampleAngle,
-                                     front_only ? 85.0 * kPi / 180.0 : kPi});
+                                     front_only ? 85.0 * kDegToRad : kPi});
   std::uniform_real_distribution<double> angle(0.0, max_angle);
   std::vector<Eigen::Vector3d> points;
   while (static_cast<int>(points.size()) < count) {

@@ -6,13 +6,12 @@
 #include <cmath>
 #include <random>
 
+#include "estimation/models/geometry/angles.h"
 #include "estimation/models/geometry/se3.h"
 #include "estimation/models/geometry/so3.h"
 
 namespace dualspec {
 namespace {
-
-constexpr double kPi = 3.14159265358979323846;
 
 Eigen::Vector3d RandomUnit(std::mt19937_64& rng) {
   std::normal_distribution<double> n(0.0, 1.0);

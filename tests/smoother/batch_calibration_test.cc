@@ -23,6 +23,7 @@
 #include <memory>
 
 #include "estimation/filter/ekf_runner.h"
+#include "estimation/models/geometry/angles.h"
 #include "estimation/models/geometry/so3.h"
 #include "estimation/sim/rendezvous_scenarios.h"
 #include "estimation/smoother/batch_smoother.h"
@@ -30,7 +31,6 @@
 namespace dualspec::smoother {
 namespace {
 
-constexpr double kDeg = M_PI / 180.0;
 constexpr int64_t kThermalDelayNs = 40000000;  // 40 ms
 
 TEST(BatchCalibration, RecoversThermalTimeOffsetAndExtrinsic) {
@@ -41,7 +41,7 @@ TEST(BatchCalibration, RecoversThermalTimeOffsetAndExtrinsic) {
     const SE3d T_I_C1_true = ds.sensors.cams[1]->T_I_C;
     const Eigen::Vector3d axis = Eigen::Vector3d(1.0, -2.0, 0.5).normalized();
     ds.sensors.cams[1]->T_I_C =
-        SE3d(T_I_C1_true.R() * ExpSO3<double>(Eigen::Vector3d(2.0 * kDeg * axis)),
+        SE3d(T_I_C1_true.R() * ExpSO3<double>(Eigen::Vector3d(2.0 * kDegToRad * axis)),
              T_I_C1_true.translation());
     for (io::VoMeasurement& m : ds.vo[1]) m.t_ns += kThermalDelayNs;
 
@@ -60,15 +60,16 @@ TEST(BatchCalibration, RecoversThermalTimeOffsetAndExtrinsic) {
     std::printf(
         "  seed %2d: td %.2f ms (error %+.2f ms, sigma %.2f ms); T_I_C1 rotation error "
         "[%+.3f %+.3f %+.3f] deg, sigma [%.3f %.3f %.3f] deg\n",
-        seed, 1e3 * td, 1e3 * td_err, 1e3 * td_sigma, rot_err[0] / kDeg, rot_err[1] / kDeg,
-        rot_err[2] / kDeg, rot_sigma[0] / kDeg, rot_sigma[1] / kDeg, rot_sigma[2] / kDeg);
+        seed, 1e3 * td, 1e3 * td_err, 1e3 * td_sigma, rot_err[0] * kRadToDeg,
+        rot_err[1] * kRadToDeg, rot_err[2] * kRadToDeg, rot_sigma[0] * kRadToDeg,
+        rot_sigma[1] * kRadToDeg, rot_sigma[2] * kRadToDeg);
     // The information the thermal rows hold on td with every state and T_I_C1 known (the VO
     // residual's td-derivative through the rotation w s and the position v s of the propagated
     // state, at the solution): 1 / sqrt of it bounds td's sigma from below. The marginal sigma
     // within a few percent of it means the correlations cost little and no information is lost.
     double info_rot = 0.0, info_pos = 0.0;
-    std::array<double, kPoseSize> extrinsic;
-    SetPoseBlock(r.T_I_C[1], extrinsic.data());
+    std::array<double, kPoseBlockSize> extrinsic;
+    PoseToBlock(r.T_I_C[1], extrinsic.data());
     for (size_t i = 0; i < r.rows.size(); ++i) {
       if (r.rows[i].row.camera != 1 || r.rows[i].status != filter::VoStatus::kAccepted) continue;
       NodeBlocks node;
@@ -96,7 +97,7 @@ TEST(BatchCalibration, RecoversThermalTimeOffsetAndExtrinsic) {
     for (int a = 0; a < 3; ++a) {
       ASSERT_GT(rot_sigma[a], 0.0);
       EXPECT_LE(std::abs(rot_err[a]), 3.0 * rot_sigma[a]) << "seed " << seed << " axis " << a;
-      EXPECT_LE(rot_sigma[a], 0.2 * kDeg) << "seed " << seed << " axis " << a;
+      EXPECT_LE(rot_sigma[a], 0.2 * kDegToRad) << "seed " << seed << " axis " << a;
       worst_rot_z = std::max(worst_rot_z, std::abs(rot_err[a]) / rot_sigma[a]);
       max_rot_sigma = std::max(max_rot_sigma, rot_sigma[a]);
     }
@@ -106,7 +107,7 @@ TEST(BatchCalibration, RecoversThermalTimeOffsetAndExtrinsic) {
   std::printf(
       "over seeds 1-10: largest td sigma %.2f ms, worst |error|/sigma %.2f; largest "
       "rotation sigma %.3f deg, worst |error|/sigma %.2f\n",
-      1e3 * max_td_sigma, worst_td_z, max_rot_sigma / kDeg, worst_rot_z);
+      1e3 * max_td_sigma, worst_td_z, max_rot_sigma * kRadToDeg, worst_rot_z);
 }
 
 }  // namespace

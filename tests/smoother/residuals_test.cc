@@ -50,14 +50,14 @@ SmoothTrajectory Motion() {
 }
 
 struct StateBlocks {
-  std::array<double, kPoseSize> pose;
+  std::array<double, kPoseBlockSize> pose;
   std::array<double, kSpeedBiasSize> speed_bias;
 };
 
 StateBlocks TrueBlocks(const Trajectory& trajectory, int64_t t_ns, const ImuBias& bias) {
   const TrajectoryState s = trajectory.EvaluateNs(t_ns);
   StateBlocks b;
-  SetPoseBlock(SE3d(s.R_T_I, s.p_T_I), b.pose.data());
+  PoseToBlock(SE3d(s.R_T_I, s.p_T_I), b.pose.data());
   for (int k = 0; k < 3; ++k) {
     b.speed_bias[k] = s.v_T_I[k];
     b.speed_bias[3 + k] = bias.b_g[k];
@@ -131,24 +131,6 @@ void ExpectJacobiansMatchFiniteDifferences(const ceres::CostFunction& cost,
         << J << "\nnumeric:\n"
         << J_numeric;
   }
-}
-
-TEST(PoseManifold, PlusMinusRoundTripAndRightPerturbation) {
-  PoseManifold manifold;
-  std::array<double, 7> x;
-  SetPoseBlock(SE3d(ExpSO3<double>(Eigen::Vector3d(0.4, -1.2, 2.0)), Eigen::Vector3d(1, 2, 3)),
-               x.data());
-  const Vector6d delta = (Vector6d() << 0.1, -0.2, 0.05, 0.3, -0.1, 0.2).finished();
-  std::array<double, 7> y;
-  ASSERT_TRUE(manifold.Plus(x.data(), delta.data(), y.data()));
-  // Right perturbation of the rotation, additive position.
-  const Eigen::Matrix3d R_expected =
-      PoseRotation(x.data()).toRotationMatrix() * ExpSO3<double>(Eigen::Vector3d(delta.head<3>()));
-  EXPECT_LT((PoseRotation(y.data()).toRotationMatrix() - R_expected).norm(), 1e-12);
-  EXPECT_LT((PosePosition(y.data()) - PosePosition(x.data()) - delta.tail<3>()).norm(), 1e-12);
-  Vector6d back;
-  ASSERT_TRUE(manifold.Minus(y.data(), x.data(), back.data()));
-  EXPECT_LT((back - delta).norm(), 1e-12);
 }
 
 class ImuResidualTest : public ::testing::Test {
@@ -287,7 +269,7 @@ TEST(BiasWalkResidual, WhitenedAndJacobiansMatch) {
 
 class VoResidualTest : public ::testing::Test {
  protected:
-  VoResidualTest() : trajectory_(Motion()) { SetPoseBlock(T_I_C_, extrinsic_.data()); }
+  VoResidualTest() : trajectory_(Motion()) { PoseToBlock(T_I_C_, extrinsic_.data()); }
   // A row stamped t_row_cam (camera clock), attached to the node at t_node.
   VoPoseResidual::Measurement Row(int64_t t_node, int64_t t_row_cam, const SE3d& T_T_C) const {
     const ImuSample imu = IdealImuSample(trajectory_, Gravity(), t_node);
@@ -373,7 +355,7 @@ TEST(PriorResiduals, ZeroAtThePriorWhitenedAndJacobiansMatch) {
   sb0 << 0.1, 0.2, 0.3, 1e-3, 2e-3, 3e-3, 0.01, 0.02, 0.03;
   std::unique_ptr<ceres::CostFunction> state(StatePriorResidual::Create(prior, sb0, cov));
   std::array<double, 7> pose;
-  SetPoseBlock(prior, pose.data());
+  PoseToBlock(prior, pose.data());
   std::array<double, 9> sb;
   for (int k = 0; k < 9; ++k) sb[k] = sb0[k];
   EXPECT_LT((Evaluate<15>(*state, {pose.data(), sb.data()})).norm(), 1e-12);

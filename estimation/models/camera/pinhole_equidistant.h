@@ -12,6 +12,7 @@
 
 #include "estimation/models/camera/camera_intrinsics.h"
 #include "estimation/models/camera/camera_math.h"
+#include "estimation/models/geometry/angles.h"
 #include "estimation/models/geometry/so3.h"
 
 namespace dualspec {
@@ -39,7 +40,6 @@ class PinholeEquidistant {
   /// Unproject stops when |theta_d(theta) - target| is below this times (1 + target).
   static constexpr double kUnprojectTolerance = 1e-14;
   static constexpr int kMaxUnprojectIterations = 100;
-  static constexpr double kPi = 3.14159265358979323846;
 
   /// params: any Eigen vector of 8 Scalars (Matrix, Map of a Ceres parameter block, VectorXd).
   /// Computes the validity limit from the parameter values (about 0.5 us), or finds it in a small
