@@ -17,11 +17,11 @@
 #include "apps/command.h"
 #include "apps/common_flags.h"
 #include "estimation/io/asl_dataset.h"
-#include "estimation/io/csv.h"
 #include "estimation/io/numbers.h"
+#include "estimation/io/output_set.h"
 #include "estimation/io/report_script.h"
-#include "estimation/io/yaml_util.h"
 #include "estimation/metrics/allan_deviation.h"
+#include "estimation/metrics/imu_noise_outputs.h"
 
 DEFINE_string(imu, "",
               "static IMU log: an imu0/data.csv in the EuRoC layout, its imu0/ folder, or a "
@@ -39,134 +39,38 @@ const char* const kAxisNames[6] = {"gx", "gy", "gz", "ax", "ay", "az"};
 
 int Usage(const std::string& problem) { return UsageError("imu-noise", problem); }
 
-// The mean of the per-axis fits of one sensor (axes first..first+2), as one model line.
-AllanNoiseFit MeanFit(const ImuAllanAnalysis& a, int first) {
-  AllanNoiseFit mean;
-  for (int axis = first; axis < first + 3; ++axis) {
-    mean.white_noise_density += a.fits[axis].white_noise_density / 3.0;
-    mean.random_walk += a.fits[axis].random_walk / 3.0;
-    mean.flicker_floor += a.fits[axis].flicker_floor / 3.0;
-    mean.bias_instability += a.fits[axis].bias_instability / 3.0;
-  }
-  return mean;
-}
-
-io::YamlWriter FormatNoiseYaml(const fs::path& file, const fs::path& imu_file,
-                               const ImuAllanAnalysis& a) {
-  const ImuNoiseParams kalibr = a.KalibrFigures();
-  io::YamlWriter yaml(file);
-  yaml.Comment("IMU noise from the Allan deviation of " + imu_file.string() + " (" +
-               io::FormatDouble(std::round(a.duration_s * 1000.0) / 1000.0) + " s, " +
-               std::to_string(a.samples) + " samples): dualspec imu-noise, docs/imu-noise.md.");
-  yaml.Comment(
-      "Kalibr imu.yaml keys; each figure is the mean of the sensor's three axes. Kalibr users\n"
-      "often inflate these (e.g. x2 to x10) to cover unmodelled effects.");
-  yaml.String(0, "rostopic", "/imu0");
-  yaml.Number(0, "update_rate", kalibr.update_rate_hz);
-  yaml.Number(0, "accelerometer_noise_density", kalibr.accelerometer_noise_density);
-  yaml.Number(0, "accelerometer_random_walk", kalibr.accelerometer_random_walk);
-  yaml.Number(0, "gyroscope_noise_density", kalibr.gyroscope_noise_density);
-  yaml.Number(0, "gyroscope_random_walk", kalibr.gyroscope_random_walk);
-  yaml.Comment("Beyond Kalibr: bias instability (flat minimum / 0.664) and the per-axis figures.");
-  yaml.Number(0, "gyroscope_bias_instability", a.GyroBiasInstability());
-  yaml.Number(0, "accelerometer_bias_instability", a.AccelBiasInstability());
-  yaml.Key(0, "per_axis");
-  for (int sensor = 0; sensor < 2; ++sensor) {
-    const int first = 3 * sensor;
-    const std::string prefix = sensor == 0 ? "gyroscope" : "accelerometer";
-    std::vector<double> n, k, b, tau_min, tau_cross;
-    std::vector<int64_t> resolved;
-    for (int axis = first; axis < first + 3; ++axis) {
-      n.push_back(a.fits[axis].white_noise_density);
-      k.push_back(a.fits[axis].random_walk);
-      b.push_back(a.fits[axis].bias_instability);
-      tau_min.push_back(a.fits[axis].tau_at_minimum_s);
-      // Infinite when no random walk was found: written as 0.
-      tau_cross.push_back(std::isfinite(a.fits[axis].tau_crossover_s) ? a.fits[axis].tau_crossover_s
-                                                                      : 0.0);
-      resolved.push_back(a.fits[axis].random_walk_resolved ? 1 : 0);
-    }
-    yaml.Numbers(1, prefix + "_noise_density", n);
-    yaml.Numbers(1, prefix + "_random_walk", k);
-    yaml.Numbers(1, prefix + "_bias_instability", b);
-    yaml.Numbers(1, prefix + "_tau_at_minimum", tau_min);
-    yaml.Numbers(1, prefix + "_tau_crossover", tau_cross);
-    yaml.Integers(1, prefix + "_random_walk_resolved", resolved);
-  }
-  return yaml;
-}
-
-io::CsvWriter FormatAllanCsv(const fs::path& file, const ImuAllanAnalysis& a) {
-  io::CsvWriter csv(file,
-                    "#tau [s],clusters,sigma_gx,sigma_gy,sigma_gz [rad s^-1],sigma_ax,sigma_ay,"
-                    "sigma_az [m s^-2],relative_uncertainty,model_gyro [rad s^-1],"
-                    "model_accel [m s^-2]");
-  const AllanNoiseFit gyro = MeanFit(a, 0), accel = MeanFit(a, 3);
-  const AllanCurve& reference = a.curves[0];  // every axis has the same taus
-  for (size_t j = 0; j < reference.tau_s.size(); ++j) {
-    const double tau = reference.tau_s[j];
-    csv.Double(tau).Int(static_cast<int64_t>(a.samples) / reference.cluster_size[j]);
-    for (int axis = 0; axis < 6; ++axis) csv.Double(a.curves[axis].deviation[j]);
-    csv.Double(reference.relative_uncertainty[j])
-        .Double(gyro.ModelDeviation(tau))
-        .Double(accel.ModelDeviation(tau));
-    csv.EndRow();
-  }
-  return csv;
-}
-
 std::string Arg(double value) { return io::FormatDouble(value); }
 
-// Runs plot_allan.py into a temporary file and renames it onto `png`; says why when it cannot
-// (no python3, no matplotlib, no script), without failing the command: the numbers are the result.
-void Plot(const fs::path& csv, const fs::path& png, const ImuAllanAnalysis& a) {
+// Runs plot_allan.py onto `png` (in the staging folder); returns why it could not (no python3, no
+// matplotlib, no script), empty when it plotted. A missing plot does not fail the command: the
+// numbers are the result.
+std::string Plot(const fs::path& csv, const fs::path& png, const ImuAllanAnalysis& a) {
   const fs::path script = FLAGS_plot_script.empty() ? io::FindReportScript("plot_allan.py")
                                                     : fs::path(FLAGS_plot_script);
-  // A skipped plot must not leave an earlier run's allan.png beside these numbers (the command
-  // replaces that file whenever it plots, so it is this command's).
-  const auto skipped = [&png](const std::string& why) {
-    std::error_code ec;
-    const bool removed = fs::remove(png, ec);
-    std::cout << "  plot skipped: " << why << "; the numbers are written"
-              << (removed ? " (an earlier run's allan.png was removed)" : "") << "\n";
-  };
-  if (script.empty()) {
-    skipped("plot_allan.py not found (give --plot_script)");
-    return;
-  }
-  const fs::path partial = png.parent_path() / "allan.partial.png";
-  const AllanNoiseFit gyro = MeanFit(a, 0), accel = MeanFit(a, 3);
+  if (script.empty()) return "plot_allan.py not found (give --plot_script)";
+  const AllanNoiseFit gyro = a.SensorMeanFit(0), accel = a.SensorMeanFit(3);
   const std::string python = io::DefaultPython();
   std::cout.flush();
   const io::ScriptRun run = io::RunPythonScript(
       python, script,
-      {"--csv", csv.string(), "--out", partial.string(), "--gyro", Arg(gyro.white_noise_density),
+      {"--csv", csv.string(), "--out", png.string(), "--gyro", Arg(gyro.white_noise_density),
        Arg(gyro.random_walk), Arg(gyro.bias_instability), "--accel", Arg(accel.white_noise_density),
        Arg(accel.random_walk), Arg(accel.bias_instability)});
   std::error_code ec;
-  std::string why;
-  if (run.exit_code == 0 && fs::exists(partial, ec)) {
-    fs::rename(partial, png, ec);
-    if (!ec) {
-      std::cout << "  " << png.string() << "\n";
-      return;
-    }
-    why = "cannot rename " + partial.string() + ": " + ec.message();
-  } else if (run.exit_code == io::kScriptNoMatplotlib) {
+  if (run.exit_code == 0 && fs::is_regular_file(png, ec)) return "";
+  fs::remove(png, ec);  // whatever a failed script left
+  if (run.exit_code == io::kScriptNoMatplotlib) {
     // The scripts' exit code for a failed matplotlib import; what the script said, in case it
     // is another script's code for something else.
     std::string said = run.output;
     while (!said.empty() && std::isspace(static_cast<unsigned char>(said.back()))) said.pop_back();
-    why = "matplotlib is not installed for " + python +
-          " (apt-get install python3-matplotlib, or set DUALSPEC_PYTHON)" +
-          (said.empty() ? std::string() : "; the script said: " + said.substr(0, 400));
-  } else if (run.exit_code == 127) {
-    why = "cannot run " + python + "; install python3 and python3-matplotlib";
-  } else {
-    why = script.string() + " failed (exit " + std::to_string(run.exit_code) + "): " + run.output;
+    return "matplotlib is not installed for " + python +
+           " (apt-get install python3-matplotlib, or set DUALSPEC_PYTHON)" +
+           (said.empty() ? std::string() : "; the script said: " + said.substr(0, 400));
   }
-  fs::remove(partial, ec);
-  skipped(why);
+  if (run.exit_code == 127)
+    return "cannot run " + python + "; install python3 and python3-matplotlib";
+  return script.string() + " failed (exit " + std::to_string(run.exit_code) + "): " + run.output;
 }
 
 int Run() {
@@ -193,11 +97,14 @@ int Run() {
     std::cerr << "dualspec imu-noise: error: " << imu_file.string() << ": " << e.what() << "\n";
     return kExitBadInput;
   }
-  // Everything formatted before the first file is written.
-  io::YamlWriter yaml = FormatNoiseYaml(out / "imu_noise.yaml", imu_file, analysis);
-  io::CsvWriter csv = FormatAllanCsv(out / "allan.csv", analysis);
-  csv.Commit();
-  yaml.Commit();
+  // All or nothing: the numbers and the plot land in OUT together; a skipped plot does not leave
+  // an earlier run's allan.png beside these numbers.
+  io::OutputSet outputs(out, {{"", "allan\\.png", ""}});
+  WriteImuNoiseOutputs(outputs.dir(), imu_file, analysis);
+  const std::string plot_skipped =
+      Plot(outputs.dir() / "allan.csv", outputs.dir() / "allan.png", analysis);
+  const bool earlier_plot_removed = !plot_skipped.empty() && fs::exists(out / "allan.png", ec);
+  outputs.Commit();
 
   const ImuNoiseParams kalibr = analysis.KalibrFigures();
   std::printf("%s: %zu samples, %.1f s at %.2f Hz (%zu irregular intervals)\n",
@@ -222,7 +129,11 @@ int Run() {
   }
   std::printf("  %s\n  %s\n", (out / "imu_noise.yaml").string().c_str(),
               (out / "allan.csv").string().c_str());
-  Plot(out / "allan.csv", out / "allan.png", analysis);
+  if (plot_skipped.empty())
+    std::printf("  %s\n", (out / "allan.png").string().c_str());
+  else
+    std::printf("  plot skipped: %s; the numbers are written%s\n", plot_skipped.c_str(),
+                earlier_plot_removed ? " (an earlier run's allan.png was removed)" : "");
   return kExitOk;
 }
 

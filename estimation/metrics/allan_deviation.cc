@@ -235,25 +235,31 @@ AllanStaticCheck CheckStatic(const AllanCurve& curve, const AllanNoiseFit& fit,
   return check;
 }
 
+AllanNoiseFit ImuAllanAnalysis::SensorMeanFit(int first_axis) const {
+  AllanNoiseFit mean;
+  for (int axis = first_axis; axis < first_axis + 3; ++axis) {
+    mean.white_noise_density += fits[axis].white_noise_density / 3.0;
+    mean.random_walk += fits[axis].random_walk / 3.0;
+    mean.flicker_floor += fits[axis].flicker_floor / 3.0;
+    mean.bias_instability += fits[axis].bias_instability / 3.0;
+  }
+  return mean;
+}
+
 ImuNoiseParams ImuAllanAnalysis::KalibrFigures() const {
   ImuNoiseParams p;
   p.update_rate_hz = sample_period_s > 0.0 ? 1.0 / sample_period_s : 0.0;
-  for (int axis = 0; axis < 3; ++axis) {
-    p.gyroscope_noise_density += fits[axis].white_noise_density / 3.0;
-    p.gyroscope_random_walk += fits[axis].random_walk / 3.0;
-    p.accelerometer_noise_density += fits[axis + 3].white_noise_density / 3.0;
-    p.accelerometer_random_walk += fits[axis + 3].random_walk / 3.0;
-  }
+  const AllanNoiseFit gyro = SensorMeanFit(0), accel = SensorMeanFit(3);
+  p.gyroscope_noise_density = gyro.white_noise_density;
+  p.gyroscope_random_walk = gyro.random_walk;
+  p.accelerometer_noise_density = accel.white_noise_density;
+  p.accelerometer_random_walk = accel.random_walk;
   return p;
 }
 
-double ImuAllanAnalysis::GyroBiasInstability() const {
-  return (fits[0].bias_instability + fits[1].bias_instability + fits[2].bias_instability) / 3.0;
-}
+double ImuAllanAnalysis::GyroBiasInstability() const { return SensorMeanFit(0).bias_instability; }
 
-double ImuAllanAnalysis::AccelBiasInstability() const {
-  return (fits[3].bias_instability + fits[4].bias_instability + fits[5].bias_instability) / 3.0;
-}
+double ImuAllanAnalysis::AccelBiasInstability() const { return SensorMeanFit(3).bias_instability; }
 
 ImuAllanAnalysis AnalyzeImuNoise(const std::vector<ImuSample>& imu, int points_per_decade) {
   ImuAllanAnalysis analysis;

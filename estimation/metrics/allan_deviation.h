@@ -110,6 +110,9 @@ struct ImuAllanAnalysis {
   std::array<AllanNoiseFit, 6> fits;
   std::array<AllanStaticCheck, 6> static_checks;
 
+  /// The mean of one sensor's three per-axis fits (first_axis 0: gyroscope, 3: accelerometer),
+  /// as one model line.
+  AllanNoiseFit SensorMeanFit(int first_axis) const;
   /// Kalibr's four figures, each the mean over the sensor's three axes; update_rate_hz from the
   /// median interval.
   ImuNoiseParams KalibrFigures() const;

@@ -124,6 +124,28 @@ TEST(ImuNoiseCommandTest, MissingMatplotlibSkipsThePlotOnly) {
   EXPECT_TRUE(Contains(run.output, "warning")) << run.output;
 }
 
+TEST(ImuNoiseCommandTest, AFailedWriteLeavesTheEarlierResultWhole) {
+  // All or nothing: when one file cannot be put in place (here a folder where imu_noise.yaml
+  // goes), the earlier run's allan.csv and plot stay as they were, not this run's table beside
+  // that run's figures.
+  const fs::path dir = testing::ScratchDir("all_or_nothing");
+  const fs::path ds = SimulateStatic(dir, 90.0);
+  const fs::path out = dir / "noise";
+  fs::create_directories(out / "imu_noise.yaml");
+  { std::ofstream(out / "allan.csv") << "an earlier run's table\n"; }
+  { std::ofstream(out / "allan.png") << "an earlier run's plot"; }
+  const ToolRun run =
+      RunTool("imu-noise --imu='" + ds.string() + "' --out='" + out.string() + "'", dir / "log");
+  EXPECT_NE(run.exit_code, 0) << run.output;
+  EXPECT_TRUE(Contains(run.output, "imu_noise.yaml")) << run.output;
+  EXPECT_EQ(testing::ReadText(out / "allan.csv"), "an earlier run's table\n");
+  EXPECT_EQ(testing::ReadText(out / "allan.png"), "an earlier run's plot");
+  EXPECT_TRUE(fs::is_directory(out / "imu_noise.yaml"));
+  for (const auto& entry : fs::directory_iterator(out))
+    EXPECT_EQ(entry.path().filename().string().rfind(".dualspec-staging", 0), std::string::npos)
+        << entry.path();
+}
+
 TEST(ImuNoiseCommandTest, BadInputExitsNonZeroAndWritesNothing) {
   const fs::path dir = testing::ScratchDir("bad");
   const fs::path short_ds = SimulateStatic(dir, 30.0);
