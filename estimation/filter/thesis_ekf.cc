@@ -124,7 +124,10 @@ std::vector<VoUpdateResult> ThesisEkf::Update(const std::vector<io::VoMeasuremen
   }
   const Eigen::MatrixXd K = llt.solve(H * P_).transpose();  // P H^T S^-1
   const Eigen::Matrix<double, 9, 1> dx = K * r;
-  const Matrix9d P = (Matrix9d::Identity() - K * H) * P_;
+  // Joseph form (docs/ekf.md), not the thesis' (I - K H) P: the same in exact arithmetic, but it
+  // stays positive semi-definite under round-off over long runs of stacked updates.
+  const Matrix9d A = Matrix9d::Identity() - K * H;
+  const Matrix9d P = A * P_ * A.transpose() + K * noise.asDiagonal() * K.transpose();
   P_ = 0.5 * (P + P.transpose());
 
   q_T_I_ = (q_T_I_ * ExpQuaternion<double>(dx.segment<3>(kTheta))).normalized();
