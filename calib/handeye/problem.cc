@@ -35,6 +35,9 @@ namespace dualspec::calib {
 namespace {
 
 constexpr int kNumCameras = 2;
+// A thermal residual RMS above both of these (px; times the visible one) is warned about.
+constexpr double kThermalMisfitFloorPx = 1.0;
+constexpr double kThermalMisfitRatio = 10.0;
 const char* const kCameraNames[kNumCameras] = {"camera 0 (visible)", "camera 1 (thermal)"};
 
 using Block = std::array<double, kPoseBlockSize>;
@@ -678,6 +681,7 @@ class HandEyeProblem {
   HandEyeFit MeasureFit() const {
     constexpr double kInf = std::numeric_limits<double>::infinity();
     std::vector<double> all, rotation_deg, translation_mm;
+    std::array<std::vector<double>, kNumCameras> by_camera;
     for (const ViewState& view : views_) {
       if (view.camera == 1 && !thermal_in_problem_) continue;
       double sum = 0.0;
@@ -689,6 +693,7 @@ class HandEyeProblem {
       }
       const double rms = n > 0 && 10 * n >= 9 * view.pixels.size() ? std::sqrt(sum / n) : kInf;
       all.push_back(rms);
+      by_camera[view.camera].push_back(rms);
     }
     for (const StemState& stem : stems_) {
       const auto [angle, distance] =
@@ -698,6 +703,8 @@ class HandEyeProblem {
     }
     HandEyeFit fit;
     fit.median_view_rms_px = all.empty() ? kInf : Median(all);
+    for (int c = 0; c < kNumCameras; ++c)
+      fit.median_camera_view_rms_px[c] = by_camera[c].empty() ? 0.0 : Median(by_camera[c]);
     fit.median_robot_correction_deg = Median(rotation_deg);
     fit.median_robot_correction_mm = Median(translation_mm);
     return fit;
@@ -708,8 +715,29 @@ class HandEyeProblem {
   /// corrections too: with loose robot sigmas the solver moves the poses instead of the pixels.
   void CheckFit() const {
     if (!(options_.max_median_view_rms_px > 0)) return;
+    const int thermal_views = static_cast<int>(std::count_if(
+        views_.begin(), views_.end(), [](const ViewState& v) { return v.camera == 1; }));
     const HandEyeFit fit = MeasureFit();
-    if (fit.Fits(options_)) return;
+    const bool thermal_fits =
+        !thermal_in_problem_ || fit.median_camera_view_rms_px[1] <= options_.max_median_view_rms_px;
+    if (fit.Fits(options_) && thermal_fits) {
+      if (thermal_views > 0 && !thermal_in_problem_) {
+        // Not one thermal corner lands in the thermal image through T_C1_C0: without this check
+        // the thermal views would silently drop out and T_H_C1 be X T_C1_C0^-1 of a wrong T_C1_C0.
+        const SE3d E = PoseFromBlock(E_.data());
+        throw HandEyeFitError(
+            "none of the " + std::to_string(thermal_views) +
+            " thermal views' corners projects into the thermal image through the camchain's "
+            "T_C1_C0 (translation " +
+            io::FormatFixed(E.translation().norm(), 3) +
+            " m; a rig's cameras are centimetres apart) while the visible views place the board: "
+            "T_C1_C0 or the thermal intrinsics do not belong to this rig (translations in "
+            "millimetres, or T_C0_C1 given for T_C1_C0?). Recalibrate the pair, or leave the "
+            "thermal views out with --handeye_thermal=false. (--handeye_max_rms_px 0 writes the "
+            "solution anyway.)");
+      }
+      return;
+    }
     if (thermal_in_problem_) {
       // The visible views alone fit: the thermal camera's calibration is what does not.
       HandEyeOptions visible = options_;
@@ -724,8 +752,8 @@ class HandEyeProblem {
       }
       if (visible_fits) {
         throw HandEyeFitError(
-            "the thermal views do not fit: the median view is off by " +
-            io::FormatFixed(fit.median_view_rms_px, 2) +
+            "the thermal views do not fit: the median thermal view is off by " +
+            io::FormatFixed(fit.median_camera_view_rms_px[1], 2) +
             " px with them, while the visible views alone fit. The camchain's T_C1_C0 or "
             "thermal intrinsics do not match this rig: recalibrate the pair, or refine T_C1_C0 "
             "here with --handeye_refine_extrinsic (or leave the thermal views out with "
@@ -986,10 +1014,23 @@ class HandEyeProblem {
     result_.robot_variance_factor = EstimateRobotVariance().factor;
     if (noise_unsettled_rounds_ > 0)
       result_.warnings.push_back(
-          "the pixel and robot noise estimates had not settled (to 2%) after " +
-          std::to_string(noise_unsettled_rounds_) +
+          std::string(result_.robot_sigmas_estimated ? "the pixel and robot noise estimates"
+                                                     : "the pixel noise estimates") +
+          " had not settled (to 2%) after " + std::to_string(noise_unsettled_rounds_) +
           " rounds: the sigmas are those of the last round; few poses, or robot sigmas far off, "
           "can cause it");
+    // The thermal views fit within the check's limit but far worse than the visible ones: the
+    // held T_C1_C0 or thermal intrinsics are off, and T_H_C1's sigma, which takes them as given
+    // (or as the camchain's sigmas say), does not show it. Real pairs fit within a few times.
+    if (thermal_in_problem_ && !options_.refine_extrinsic &&
+        result_.rms_px[1] >
+            std::max(kThermalMisfitFloorPx, kThermalMisfitRatio * result_.rms_px[0]))
+      result_.warnings.push_back(
+          "the thermal views fit to " + io::FormatFixed(result_.rms_px[1], 2) +
+          " px RMS, the visible ones to " + io::FormatFixed(result_.rms_px[0], 2) +
+          " px: the camchain's T_C1_C0 or thermal intrinsics do not match this rig well, and "
+          "T_H_C1 and its sigma inherit that. Recalibrate the pair, or refine T_C1_C0 here with "
+          "--handeye_refine_extrinsic");
     // Held sigmas the robot does not meet: its error goes into the camera chain and the
     // covariance, scaled by the pixels' noise alone, is too small. sqrt(chi2/dof) stays below
     // 2.4 at 99.9% from 3 dof up, so 3 is a misfit, not chance.

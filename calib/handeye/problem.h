@@ -141,6 +141,8 @@ struct HandEyeOptions {
 /// corrections (estimated minus reported T_B_E) over the poses.
 struct HandEyeFit {
   double median_view_rms_px = 0.0;
+  /// The same over each camera's views alone (0 for a camera without views in the solve).
+  std::array<double, 2> median_camera_view_rms_px = {0.0, 0.0};
   double median_robot_correction_deg = 0.0;
   double median_robot_correction_mm = 0.0;
   /// Views within max_median_view_rms_px, and robot corrections within the limits below.

@@ -13,6 +13,7 @@
 
 #include "calib/handeye/problem.h"
 #include "calib/handeye/simulation.h"
+#include "estimation/models/geometry/angles.h"
 
 namespace dualspec::calib {
 namespace {
@@ -121,6 +122,43 @@ TEST(HandEyeFitCheck, OtherCausesAreNotBlamedOnTheRobotFile) {
     EXPECT_NE(message.find("the thermal views do not fit"), std::string::npos) << message;
     EXPECT_NE(message.find("--handeye_refine_extrinsic"), std::string::npos) << message;
   }
+}
+
+TEST(HandEyeFitCheck, AThermalCameraThatSeesNothingThroughTSC1C0IsRefused) {
+  // T_C1_C0 in millimetres, or turned by half a turn: no thermal corner projects at the start.
+  // The thermal views must not drop out silently (T_H_C1 would be X T_C1_C0^-1 of the wrong one).
+  const HandEyeInput good = GoodInput(HandEyeSetup::kEyeInHand, 160);
+  const SE3d& T = good.rig.T_Ci_C0[1];
+  const SE3d millimetres(T.rotation(), T.translation() * 1000.0);
+  const SE3d turned(
+      Eigen::Quaterniond(Eigen::AngleAxisd(kPi, Eigen::Vector3d::UnitY())) * T.rotation(),
+      T.translation());
+  for (const SE3d& wrong : {millimetres, turned}) {
+    HandEyeInput input = good;
+    input.rig.T_Ci_C0[1] = wrong;
+    const std::string message = FitErrorOf(input);
+    EXPECT_NE(message.find("thermal"), std::string::npos) << message;
+    EXPECT_NE(message.find("T_C1_C0"), std::string::npos) << message;
+    EXPECT_NE(message.find("--handeye_thermal=false"), std::string::npos) << message;
+  }
+}
+
+TEST(HandEyeFitCheck, AThermalFitFarWorseThanTheVisibleOneIsWarnedAbout) {
+  // T_C1_C0 1 cm off: within the 5 px limit, but the thermal residuals are tens of times the
+  // visible ones, and T_H_C1 is off by about that centimetre.
+  const HandEyeInput good = GoodInput(HandEyeSetup::kEyeInHand, 160);
+  const auto thermal_warning = [](const HandEyeResult& r) {
+    return std::any_of(r.warnings.begin(), r.warnings.end(), [](const std::string& w) {
+      return w.find("the thermal views fit to") != std::string::npos;
+    });
+  };
+  EXPECT_FALSE(thermal_warning(SolveHandEye(good, {})));
+  HandEyeInput input = good;
+  const SE3d& T = good.rig.T_Ci_C0[1];
+  input.rig.T_Ci_C0[1] = SE3d(T.rotation(), T.translation() + Eigen::Vector3d(0.01, 0, 0));
+  const HandEyeResult r = SolveHandEye(input, {});
+  EXPECT_GT(r.rms_px[1], 10.0 * r.rms_px[0]);
+  EXPECT_TRUE(thermal_warning(r));
 }
 
 TEST(HandEyeFitCheck, LooseRobotSigmasDoNotHideAMisreading) {
