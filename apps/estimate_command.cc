@@ -40,11 +40,12 @@ int Usage(const std::string& problem) { return UsageError("estimate", problem); 
 
 void PrintCounts(const filter::EkfRunResult& run, const io::AslDataset& ds) {
   const filter::EkfRunCounts& c = run.counts;
-  std::printf(
-      "  imu0: %d samples, %d propagated, %d before initialisation, %d rejected, "
-      "%d gaps (largest %.3f s)\n",
-      c.imu_samples, c.imu_propagated, c.imu_before_init, c.imu_rejected, c.imu_gaps,
-      1e-9 * static_cast<double>(c.imu_max_gap_ns));
+  std::printf("  imu0: %d samples, %d propagated, %d before initialisation, %d rejected, %d gaps",
+              c.imu_samples, c.imu_propagated, c.imu_before_init, c.imu_rejected, c.imu_gaps);
+  // The largest gap only when there is one (the largest ordinary interval is not a gap).
+  if (c.imu_gaps > 0)
+    std::printf(" (largest %.3f s)", 1e-9 * static_cast<double>(c.imu_max_gap_ns));
+  std::printf("\n");
   for (int cam = 0; cam < io::kDatasetCameras; ++cam) {
     const filter::EkfStreamCounts& s = c.streams[cam];
     const std::string name =

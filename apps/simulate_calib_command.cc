@@ -137,10 +137,7 @@ int Run() {
   std::vector<calib::SimulatedView> views;
   try {
     // All or nothing; a re-run replaces the whole set (no images of a larger earlier one stay).
-    io::OutputSet outputs(out,
-                          {{"visible", "view_[0-9]+\\.(png|tif|tiff|pgm|jpg|jpeg)", ""},
-                           {"thermal", "view_[0-9]+\\.(png|tif|tiff|pgm|jpg|jpeg)", ""},
-                           {"truth", "camchain\\.yaml|poses\\.csv|corners\\.csv|views\\.csv", ""}});
+    io::OutputSet outputs(out, calib::SimulatedSetFiles());
     views = calib::WriteSimulatedCalibrationSet(sim, outputs.dir(), [](int done, int total) {
       if (done % 10 == 0 || done == total)
         std::cerr << "rendered " << done << "/" << total << " views\n";

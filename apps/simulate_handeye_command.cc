@@ -68,12 +68,7 @@ int Run() {
   const std::filesystem::path out = FLAGS_out;
   try {
     // All or nothing; a re-run replaces the whole set (no images of a larger earlier one stay).
-    io::OutputSet outputs(out, {{"visible", "view_[0-9]+\\.(png|tif|tiff|pgm|jpg|jpeg)", ""},
-                                {"thermal", "view_[0-9]+\\.(png|tif|tiff|pgm|jpg|jpeg)", ""},
-                                {"truth",
-                                 "camchain\\.yaml|poses\\.csv|corners\\.csv|views\\.csv|"
-                                 "handeye\\.yaml|robot_poses\\.csv",
-                                 ""}});
+    io::OutputSet outputs(out, calib::SimulatedSetFiles());
     calib::WriteSimulatedHandEyeSet(sim, outputs.dir(), [](int done, int total) {
       if (done % 10 == 0 || done == total)
         std::cerr << "rendered " << done << "/" << total << " poses\n";

@@ -567,7 +567,12 @@ std::string DiagnoseFailure(const std::vector<cv::Mat>& images8, const Checkerbo
   std::ostringstream why;
   const std::string expected = std::to_string(board.cols) + "x" + std::to_string(board.rows);
   if (a == want_a && b == want_b) return "";  // the board itself; nothing more to say
-  if (a <= want_a && b <= want_b) {
+  if (a == want_a - 1 && b == want_b - 1) {
+    // One fewer each way is what a board.yaml counting squares instead of inner corners sees.
+    why << "no complete " << expected << " board: found a " << a << "x" << b
+        << " pattern of inner corners, one fewer each way (does board.yaml count the squares? "
+           "cols and rows are inner corners, one fewer than the squares; else a partial view)";
+  } else if (a <= want_a && b <= want_b) {
     why << "no complete " << expected << " board: only a " << a << "x" << b
         << " part of it is visible (partial view, occlusion or damage)";
   } else {

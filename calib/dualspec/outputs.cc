@@ -257,12 +257,16 @@ std::string CornersVnlWarning(const CalibrationResult& result,
   std::string first;
   for (const ImageReport& image : result.images) {
     const std::string name = VnlName(image.image_path, set_dir);
-    if (name.find_first_of(" \t") == std::string::npos) continue;
-    if (blank++ == 0) first = name;
+    if (name.find_first_of(" \t\n\r") == std::string::npos) continue;
+    if (blank++ == 0)
+      for (const char ch : name)  // a line break shown as \n, not broken into the message
+        first += ch == '\n'   ? std::string("\\n")
+                 : ch == '\r' ? std::string("\\r")
+                              : std::string(1, ch);
   }
   if (blank == 0) return "";
-  return "corners.vnl: " + std::to_string(blank) + " image name(s) contain blanks (first: '" +
-         first +
+  return "corners.vnl: " + std::to_string(blank) +
+         " image name(s) contain blanks or line breaks (first: '" + first +
          "'), which mrcal's whitespace-separated vnlog cannot hold; rename those images "
          "to read corners.vnl with mrcal";
 }

@@ -819,6 +819,19 @@ int AutoOversample(const SensorModel& sensor) {
   return std::clamp(static_cast<int>(std::ceil(1.2 / sensor.blur_sigma_px - 1e-9)), 1, 4);
 }
 
+std::vector<io::OwnedFiles> SimulatedSetFiles() {
+  const std::string images = "view_[0-9]+\\.(png|tif|tiff|pgm|jpg|jpeg)";
+  // OUT is a simulator's set (the commands refuse a folder without truth/), so the robot poses
+  // in it are a simulator's too.
+  return {{"visible", images, ""},
+          {"thermal", images, ""},
+          {"", "robot_poses\\.csv", ""},
+          {"truth",
+           "camchain\\.yaml|poses\\.csv|corners\\.csv|views\\.csv|handeye\\.yaml|"
+           "robot_poses\\.csv",
+           ""}};
+}
+
 std::vector<SimulatedView> WriteSimulatedCalibrationSet(
     const CalibrationSetSimulation& sim, const std::filesystem::path& set_dir,
     const std::function<void(int done, int total)>& progress) {

@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "estimation/io/output_set.h"
 #include "estimation/models/board/checkerboard.h"
 #include "estimation/models/camera/camera_intrinsics.h"
 #include "estimation/models/geometry/se3.h"
@@ -201,5 +202,10 @@ std::vector<SimulatedView> SampleViews(const CalibrationSetSimulation& simulatio
 std::vector<SimulatedView> WriteSimulatedCalibrationSet(
     const CalibrationSetSimulation& simulation, const std::filesystem::path& set_dir,
     const std::function<void(int done, int total)>& progress = {});
+
+/// The files a simulated set (WriteSimulatedCalibrationSet, WriteSimulatedHandEyeSet) may hold
+/// from an earlier simulation into the same folder, for io::OutputSet: a re-run replaces the whole
+/// set (no images of a larger earlier set, no hand-eye truth beside a calibration set).
+std::vector<io::OwnedFiles> SimulatedSetFiles();
 
 }  // namespace dualspec::calib

@@ -277,7 +277,10 @@ OutputSet::OutputSet(fs::path out_dir, std::vector<OwnedFiles> owned)
   }
   if (staging_.empty()) {
     RemoveCreatedFolders();
-    throw OutputError(out_, 0, "cannot create a staging folder in it", kWhatToDo);
+    throw OutputError(
+        out_, 0,
+        "cannot create a staging folder in it" + (ec ? ": " + ec.message() : std::string()),
+        kWhatToDo);
   }
 }
 
@@ -303,7 +306,10 @@ void OutputSet::RemoveAbandonedStaging() {
     std::error_code kind;
     if (!std::regex_match(name, match, kName) || it->is_symlink(kind) || !it->is_directory(kind))
       continue;
-    const long pid = std::stol(match[1].str());
+    // A pid too long for pid_t is no process of ours: skipped (std::stol would throw).
+    const std::string digits = match[1].str();
+    if (digits.size() > 9) continue;
+    const long pid = std::stol(digits);
     const bool gone = pid > 0 && ::kill(static_cast<pid_t>(pid), 0) != 0 && errno == ESRCH;
     const auto written = fs::last_write_time(it->path(), kind);
     if (gone && !kind && now - written > std::chrono::hours(1)) abandoned.push_back(it->path());

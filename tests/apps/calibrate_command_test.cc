@@ -193,6 +193,13 @@ TEST(CalibrateCommandTest, BadInputFailsWithoutOutput) {
          return set;
        },
        2, "grid of inner corners: try cols: 9, rows: 6"},
+      {"squares_counted",
+       [&](const fs::path& dir) {
+         const fs::path set = StereoSet(shared_data_dir, dir / "set", few);
+         WriteBoard(set, 10, 7, 0.025);
+         return set;
+       },
+       2, "grid of inner corners: try cols: 9, rows: 6"},
       {"no_detections",
        [](const fs::path& dir) {
          const fs::path set = dir / "set";

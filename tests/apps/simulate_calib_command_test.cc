@@ -77,6 +77,21 @@ TEST(SimulateCalibCommandTest, WritesASetWithTruth) {
   EXPECT_TRUE(fs::exists(out / "visible" / "view_0002.png"));
   EXPECT_FALSE(fs::exists(out / "visible" / "view_0004.png"));
   EXPECT_FALSE(fs::exists(out / "thermal" / "view_0003.png"));
+
+  // Over an earlier simulate-handeye set: its robot poses and hand-eye truth go too (a handeye
+  // run on the new set would pair them with unrelated images).
+  { std::ofstream(out / "robot_poses.csv") << "#stem,p_x,p_y,p_z [m],q_w,q_x,q_y,q_z\n"; }
+  { std::ofstream(out / "truth" / "handeye.yaml") << "setup: eye_in_hand\n"; }
+  { std::ofstream(out / "truth" / "robot_poses.csv") << "#stem\n"; }
+  ASSERT_EQ(RunTool("simulate-calib --sim_pairs=3 --sim_thermal=80x60 --seed=4 --out='" +
+                        out.string() + "'",
+                    dir / "over_handeye.log")
+                .exit_code,
+            0);
+  EXPECT_FALSE(fs::exists(out / "robot_poses.csv"));
+  EXPECT_FALSE(fs::exists(out / "truth" / "handeye.yaml"));
+  EXPECT_FALSE(fs::exists(out / "truth" / "robot_poses.csv"));
+  EXPECT_TRUE(fs::exists(out / "truth" / "camchain.yaml"));
 }
 
 TEST(SimulateCalibCommandTest, RefusesAFolderThatIsNotASimulatedSet) {

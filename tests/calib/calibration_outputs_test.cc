@@ -137,6 +137,11 @@ TEST_F(OutputsTest, CornersVnlNamesAreRelativeToTheSetEvenForLinkedImages) {
   EXPECT_EQ(CornersVnlWarning(result, dir / "set"), "");
   result.images[0].image_path = (dir / "set" / "visible" / "sp ace.png").string();
   EXPECT_NE(CornersVnlWarning(result, dir / "set").find("'visible/sp ace.png'"), std::string::npos);
+  // A line break would split the vnlog row: warned about too, shown escaped.
+  result.images[0].image_path = (dir / "set" / "visible" / "line\nbreak.png").string();
+  EXPECT_NE(CornersVnlWarning(result, dir / "set").find("'visible/line\\nbreak.png'"),
+            std::string::npos)
+      << CornersVnlWarning(result, dir / "set");
 }
 
 TEST_F(OutputsTest, ResidualsCsvHasOneRowPerImage) {

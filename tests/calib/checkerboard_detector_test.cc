@@ -590,6 +590,12 @@ TEST(CheckerboardDetector, WrongBoardSizeIsNamed) {
   const BoardObservation wrong = DetectCheckerboard(gray, CheckerboardSpec{8, 6, 0.04});
   EXPECT_FALSE(wrong.found);
   EXPECT_NE(wrong.reason.find("wrong board size? found a 9x6"), std::string::npos) << wrong.reason;
+  // Squares counted instead of inner corners (10x7 for this 9x6 board): said so, with the grid
+  // seen, so that calibrate's summary can suggest it.
+  const BoardObservation squares = DetectCheckerboard(gray, CheckerboardSpec{10, 7, 0.04});
+  EXPECT_FALSE(squares.found);
+  EXPECT_NE(squares.reason.find("found a 9x6 pattern"), std::string::npos) << squares.reason;
+  EXPECT_NE(squares.reason.find("count the squares"), std::string::npos) << squares.reason;
 }
 
 TEST(LoadGrayImage, RefusesImagesLargerThanAnyCameraBeforeDecoding) {

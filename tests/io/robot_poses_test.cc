@@ -62,6 +62,17 @@ TEST(RobotPoses, MalformedInput) {
   WriteText(file, "a,0,1e308,0,1,0,0,0\n");
   EXPECT_CONTAINS(ErrorMessage([&] { ReadRobotPoses(file); }),
                   file.string() + ":1: column 3 (p_y): 1e+308 m is beyond any robot's reach");
+  // One row in millimetres among rows in metres: that row is named.
+  WriteText(file,
+            "a,0.5,0.1,0.3,1,0,0,0\nb,0.6,0.0,0.3,1,0,0,0\nc,600,0,300,1,0,0,0\n"
+            "d,0.4,0.2,0.3,1,0,0,0\n");
+  EXPECT_CONTAINS(ErrorMessage([&] { ReadRobotPoses(file); }),
+                  file.string() +
+                      ":3: the flange of 'c' is 670.8 m from the base, the median "
+                      "pose 0.6");
+  // A set that is all far (a gantry) is not one row unlike the rest.
+  WriteText(file, "a,50,1,3,1,0,0,0\nb,60,0,3,1,0,0,0\nc,40,2,3,1,0,0,0\n");
+  EXPECT_EQ(ReadRobotPoses(file).size(), 3u);
 }
 
 }  // namespace
