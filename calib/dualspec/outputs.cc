@@ -15,6 +15,7 @@
 #include <stdexcept>
 
 #include "estimation/io/atomic_file.h"
+#include "estimation/io/json_writer.h"
 #include "estimation/io/numbers.h"
 #include "estimation/io/report_script.h"
 #include "estimation/models/geometry/angles.h"
@@ -49,105 +50,20 @@ std::vector<int> CalibratedCameras(const CalibrationResult& result) {
   return cameras;
 }
 
-/// Minimal JSON writer: numbers keep full precision, non-finite numbers become null.
-class Json {
- public:
-  Json& Raw(const std::string& text) {
-    out_ << text;
-    return *this;
+/// An ImageGridMap as {"x": [...], "y": [...], "values": [[row], ...]}.
+void WriteGrid(io::JsonWriter* json, const ImageGridMap& map) {
+  json->Begin('{');
+  json->Key("x").Numbers(map.x);
+  json->Key("y").Numbers(map.y);
+  json->Key("values").Begin('[');
+  for (Eigen::Index i = 0; i < map.values.rows(); ++i) {
+    json->Begin('[');
+    for (Eigen::Index j = 0; j < map.values.cols(); ++j) json->Number(map.values(i, j));
+    json->End(']');
   }
-  Json& Key(const std::string& key) {
-    String(key);
-    out_ << ":";
-    fresh_ = true;  // the value follows without a comma
-    return *this;
-  }
-  Json& Begin(char bracket) {
-    Comma();
-    out_ << bracket;
-    fresh_ = true;
-    return *this;
-  }
-  Json& End(char bracket) {
-    out_ << bracket;
-    fresh_ = false;
-    return *this;
-  }
-  Json& Number(double value) {
-    Comma();
-    if (std::isfinite(value)) {
-      out_ << std::setprecision(10) << value;
-    } else {
-      out_ << "null";
-    }
-    fresh_ = false;
-    return *this;
-  }
-  Json& Bool(bool value) {
-    Comma();
-    out_ << (value ? "true" : "false");
-    fresh_ = false;
-    return *this;
-  }
-  Json& String(const std::string& text) {
-    Comma();
-    out_ << '"';
-    for (const char ch : text) {
-      switch (ch) {
-        case '"':
-          out_ << "\\\"";
-          break;
-        case '\\':
-          out_ << "\\\\";
-          break;
-        case '\n':
-          out_ << "\\n";
-          break;
-        case '\t':
-          out_ << "\\t";
-          break;
-        default:
-          if (static_cast<unsigned char>(ch) < 0x20) {
-            char buffer[8];
-            std::snprintf(buffer, sizeof(buffer), "\\u%04x", ch);
-            out_ << buffer;
-          } else {
-            out_ << ch;
-          }
-      }
-    }
-    out_ << '"';
-    fresh_ = false;
-    return *this;
-  }
-  Json& Numbers(const std::vector<double>& values) {
-    Begin('[');
-    for (double v : values) Number(v);
-    return End(']');
-  }
-  Json& Grid(const ImageGridMap& map) {
-    Begin('{');
-    Key("x").Numbers(map.x);
-    Key("y").Numbers(map.y);
-    Key("values").Begin('[');
-    for (Eigen::Index i = 0; i < map.values.rows(); ++i) {
-      Begin('[');
-      for (Eigen::Index j = 0; j < map.values.cols(); ++j) Number(map.values(i, j));
-      End(']');
-    }
-    End(']');
-    return End('}');
-  }
-  std::string str() const { return out_.str(); }
-
- private:
-  void Comma() {
-    if (!fresh_) out_ << ",";
-    fresh_ = false;
-  }
-  std::ostringstream out_;
-  bool fresh_ = true;
-};
+  json->End(']');
+  json->End('}');
+}
 
 std::string CsvField(const std::string& text) {
   if (text.find_first_of(",\"\n") == std::string::npos) return text;
@@ -310,7 +226,7 @@ std::string ResidualsCsv(const CalibrationResult& result) {
 }
 
 std::string ReportJson(const CalibrationResult& result) {
-  Json json;
+  io::JsonWriter json;
   json.Begin('{');
   json.Key("board").Begin('{');
   json.Key("cols").Number(result.board.cols);
@@ -370,10 +286,14 @@ std::string ReportJson(const CalibrationResult& result) {
       if (result.images[r.image].camera == c) json.Bool(r.inlier);
     json.End(']');
     json.End('}');
-    json.Key("coverage").Grid(camera.coverage);
-    json.Key("projection_sigma").Grid(camera.projection_sigma);
-    if (camera.projection_sigma_via_extrinsic.values.size() > 0)
-      json.Key("projection_sigma_via_extrinsic").Grid(camera.projection_sigma_via_extrinsic);
+    json.Key("coverage");
+    WriteGrid(&json, camera.coverage);
+    json.Key("projection_sigma");
+    WriteGrid(&json, camera.projection_sigma);
+    if (camera.projection_sigma_via_extrinsic.values.size() > 0) {
+      json.Key("projection_sigma_via_extrinsic");
+      WriteGrid(&json, camera.projection_sigma_via_extrinsic);
+    }
     json.End('}');
   }
   json.End(']');

@@ -10,9 +10,11 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <optional>
 #include <sstream>
 #include <stdexcept>
 
+#include "estimation/io/json_writer.h"
 #include "estimation/io/numbers.h"
 #include "estimation/models/geometry/angles.h"
 #include "estimation/smoother/smoother_run.h"
@@ -152,75 +154,55 @@ std::string FormatComparisonMarkdown(const ComparisonResult& result) {
 }
 
 std::string ComparisonReportJson(const ComparisonResult& result, const io::AslDataset& dataset) {
-  std::ostringstream j;
-  j.precision(9);
   const bool has_gt = dataset.ground_truth && !dataset.ground_truth->empty();
   std::optional<metrics::GroundTruthInterpolator> gt;
   if (has_gt) gt.emplace(*dataset.ground_truth);
   const int64_t t0 = dataset.imu.empty() ? 0 : dataset.imu.front().t_ns;
   const auto sec = [t0](int64_t t) { return 1e-9 * static_cast<double>(t - t0); };
-  const auto num = [](double x) { return std::isfinite(x) ? Num(x, "%.9g") : std::string("null"); };
-  j << "{\"has_ground_truth\": " << (has_gt ? "true" : "false") << ", \"modes\": [";
-  for (size_t m = 0; m < result.modes.size(); ++m) {
-    const ModeComparison& mc = result.modes[m];
-    j << (m ? ", " : "") << "{\"name\": \"" << mc.mode << "\", \"t\": [";
-    std::ostringstream p, s, g;
-    int64_t last = 0;
-    bool first = true;
-    for (const filter::EkfStateRecord& r : mc.run.states) {
-      if (!first && r.state.t_ns - last < 100000000) continue;  // 10 Hz
-      last = r.state.t_ns;
-      const std::string sep = first ? "" : ", ";
-      first = false;
-      j << sep << num(sec(r.state.t_ns));
-      p << sep << "[" << num(r.state.p_T_I.x()) << ", " << num(r.state.p_T_I.y()) << ", "
-        << num(r.state.p_T_I.z()) << "]";
-      const double sx = r.sigma.size() >= 6 ? r.sigma[3] : NAN;
-      const double sy = r.sigma.size() >= 6 ? r.sigma[4] : NAN;
-      const double sz = r.sigma.size() >= 6 ? r.sigma[5] : NAN;
-      s << sep << "[" << num(sx) << ", " << num(sy) << ", " << num(sz) << "]";
-      if (gt && gt->Covers(r.state.t_ns)) {
-        const Eigen::Vector3d q = gt->At(r.state.t_ns).T_T_I.translation();
-        g << sep << "[" << num(q.x()) << ", " << num(q.y()) << ", " << num(q.z()) << "]";
-      } else {
-        g << sep << "null";
-      }
+  const auto vector3 = [](io::JsonWriter* j, const Eigen::Vector3d& v) {
+    j->Numbers({v.x(), v.y(), v.z()});
+  };
+  io::JsonWriter j;
+  j.Begin('{').Key("has_ground_truth").Bool(has_gt).Key("modes").Begin('[');
+  for (const ModeComparison& mc : result.modes) {
+    // The states at 10 Hz: enough for the plots.
+    std::vector<const filter::EkfStateRecord*> shown;
+    for (const filter::EkfStateRecord& r : mc.run.states)
+      if (shown.empty() || r.state.t_ns - shown.back()->state.t_ns >= 100000000)
+        shown.push_back(&r);
+    j.Begin('{').Key("name").String(mc.mode).Key("t").Begin('[');
+    for (const filter::EkfStateRecord* r : shown) j.Number(sec(r->state.t_ns));
+    j.End(']').Key("position").Begin('[');
+    for (const filter::EkfStateRecord* r : shown) vector3(&j, r->state.p_T_I);
+    j.End(']').Key("sigma_position").Begin('[');
+    for (const filter::EkfStateRecord* r : shown)
+      vector3(&j, r->sigma.size() >= 6 ? Eigen::Vector3d(r->sigma.segment<3>(3))
+                                       : Eigen::Vector3d::Constant(NAN));
+    j.End(']').Key("ground_truth").Begin('[');
+    for (const filter::EkfStateRecord* r : shown) {
+      if (gt && gt->Covers(r->state.t_ns))
+        vector3(&j, gt->At(r->state.t_ns).T_T_I.translation());
+      else
+        j.Null();
     }
-    j << "], \"position\": [" << p.str() << "], \"sigma_position\": [" << s.str()
-      << "], \"ground_truth\": [" << g.str() << "], \"vo_accepted\": [";
+    j.End(']').Key("vo_accepted").Begin('[');
     for (int c = 0; c < io::kDatasetCameras; ++c) {
-      j << (c ? ", " : "") << "[";
-      bool f = true;
-      for (const filter::VoUpdateResult& u : mc.run.updates) {
-        if (u.stream != c || u.status != filter::VoStatus::kAccepted) continue;
-        j << (f ? "" : ", ") << num(sec(u.t_ns));
-        f = false;
-      }
-      j << "]";
+      j.Begin('[');
+      for (const filter::VoUpdateResult& u : mc.run.updates)
+        if (u.stream == c && u.status == filter::VoStatus::kAccepted) j.Number(sec(u.t_ns));
+      j.End(']');
     }
-    j << "]}";
+    j.End(']').End('}');
   }
-  j << "], \"table_markdown\": \"";
-  for (char c : FormatComparisonMarkdown(result)) {
-    if (c == '\n')
-      j << "\\n";
-    else if (c == '"')
-      j << "\\\"";
-    else if (c == '\\')
-      j << "\\\\";
-    else
-      j << c;
+  j.End(']').Key("table_markdown").String(FormatComparisonMarkdown(result)).Key("rows").Begin('[');
+  for (const Row& r : Rows(result)) {
+    j.Begin('{').Key("mode").String(r.mode);
+    j.Key("ate_position_m").Number(r.ate_pos).Key("ate_rotation_deg").Number(r.ate_rot);
+    j.Key("rpe_1s_m").Number(r.rpe1).Key("rpe_10s_m").Number(r.rpe10);
+    j.Key("nees").Number(r.nees).Key("runtime_s").Number(r.runtime).End('}');
   }
-  j << "\", \"rows\": [";
-  const std::vector<Row> rows = Rows(result);
-  for (size_t r = 0; r < rows.size(); ++r)
-    j << (r ? ", " : "") << "{\"mode\": \"" << rows[r].mode
-      << "\", \"ate_position_m\": " << num(rows[r].ate_pos)
-      << ", \"ate_rotation_deg\": " << num(rows[r].ate_rot)
-      << ", \"rpe_1s_m\": " << num(rows[r].rpe1) << ", \"rpe_10s_m\": " << num(rows[r].rpe10)
-      << ", \"nees\": " << num(rows[r].nees) << ", \"runtime_s\": " << num(rows[r].runtime) << "}";
-  j << "]}\n";
-  return j.str();
+  j.End(']').End('}');
+  return j.str() + "\n";
 }
 
 }  // namespace dualspec::smoother
