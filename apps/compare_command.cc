@@ -49,14 +49,11 @@ int Run() {
     }
   }
 
-  io::AslDataset dataset = io::ReadAslDataset(FLAGS_dataset);  // InputError: exit 2
-  io::CheckGravityAgainstImu(dataset, fs::path(FLAGS_dataset) / "sensors.yaml");
-  if (const std::string gt = io::GroundTruthRotationWarning(dataset); !gt.empty())
-    std::cerr << "dualspec compare: warning: " << gt << "\n";
-  // A wrong update_rate would discretise the IMU noise with the wrong period (docs/formats.md).
-  if (const io::ImuRateCheck rate = io::UseMeasuredImuRate(&dataset); rate.mismatch)
-    std::cerr << "dualspec compare: warning: "
-              << rate.Warning((fs::path(FLAGS_dataset) / "sensors.yaml").string()) << "\n";
+  std::vector<std::string> read_warnings;
+  io::AslDataset dataset =
+      io::ReadAslDatasetForEstimation(FLAGS_dataset, &read_warnings);  // InputError: exit 2
+  for (const std::string& w : read_warnings)
+    std::cerr << "dualspec compare: warning: " << w << "\n";
   smoother::ComparisonResult result;
   try {
     result = smoother::RunComparison(dataset, ekf_options, smoother::SmootherOptions());

@@ -126,14 +126,11 @@ int Run() {
   if (const std::string problem = OutFolderProblem(out.string()); !problem.empty())
     return Usage(problem);
 
-  io::AslDataset dataset = io::ReadAslDataset(FLAGS_dataset);  // InputError: exit 2
-  io::CheckGravityAgainstImu(dataset, fs::path(FLAGS_dataset) / "sensors.yaml");
-  if (const std::string gt = io::GroundTruthRotationWarning(dataset); !gt.empty())
-    std::cerr << "dualspec estimate: warning: " << gt << "\n";
-  // A wrong update_rate would discretise the IMU noise with the wrong period (docs/formats.md).
-  if (const io::ImuRateCheck rate = io::UseMeasuredImuRate(&dataset); rate.mismatch)
-    std::cerr << "dualspec estimate: warning: "
-              << rate.Warning((fs::path(FLAGS_dataset) / "sensors.yaml").string()) << "\n";
+  std::vector<std::string> read_warnings;
+  io::AslDataset dataset =
+      io::ReadAslDatasetForEstimation(FLAGS_dataset, &read_warnings);  // InputError: exit 2
+  for (const std::string& w : read_warnings)
+    std::cerr << "dualspec estimate: warning: " << w << "\n";
   filter::EkfRunResult run;
   std::string poor_fit;  // of the EKF, which the smoothers start from
   std::optional<smoother::SmootherResult> smoothed;

@@ -731,6 +731,19 @@ ImuRateCheck UseMeasuredImuRate(AslDataset* dataset) {
   return check;
 }
 
+AslDataset ReadAslDatasetForEstimation(const std::filesystem::path& dir,
+                                       std::vector<std::string>* warnings) {
+  AslDataset dataset = ReadAslDataset(dir);
+  const std::filesystem::path sensors_yaml = dir / "sensors.yaml";
+  CheckGravityAgainstImu(dataset, sensors_yaml);
+  if (std::string gt = GroundTruthRotationWarning(dataset); !gt.empty())
+    warnings->push_back(std::move(gt));
+  // A wrong update_rate would discretise the IMU noise with the wrong period (docs/formats.md).
+  if (const ImuRateCheck rate = UseMeasuredImuRate(&dataset); rate.mismatch)
+    warnings->push_back(rate.Warning(sensors_yaml.string()));
+  return dataset;
+}
+
 std::vector<StreamSummary> SummarizeAslDataset(const AslDataset& dataset) {
   std::vector<StreamSummary> summaries;
   summaries.push_back(Summarize("imu0", Times(dataset.imu)));

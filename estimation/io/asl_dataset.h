@@ -193,6 +193,12 @@ std::vector<std::string> EstimateReadinessWarnings(const AslDataset& dataset);
 /// stays, bit for bit. Returns the check (its Warning() is for the user).
 ImuRateCheck UseMeasuredImuRate(AslDataset* dataset);
 
+/// A dataset as estimate and compare run on it: ReadAslDataset, CheckGravityAgainstImu (both throw
+/// InputError), then the ground-truth attitude check and UseMeasuredImuRate, whose warnings (the
+/// user's to read) are appended to `warnings`.
+AslDataset ReadAslDatasetForEstimation(const std::filesystem::path& dir,
+                                       std::vector<std::string>* warnings);
+
 /// Per-stream figures for `dualspec validate`.
 struct StreamSummary {
   std::string name;  ///< "imu0", "vo0", "vo1", "state_groundtruth_estimate0", "cam0", "cam1"

@@ -17,8 +17,10 @@ namespace {
 
 using testing::ErrorMessage;
 using testing::FirstLine;
+using testing::LineOf;
 using testing::ListDir;
 using testing::ReadText;
+using testing::Replace;
 using testing::WriteText;
 
 // The header lines of the interface specification, verbatim.
@@ -108,18 +110,6 @@ void WriteImageFiles(const std::filesystem::path& dir, const AslDataset& d) {
 void ExpectSamePose(const SE3d& a, const SE3d& b) {
   EXPECT_EQ(a.translation(), b.translation());
   EXPECT_LT(PoseDistance(a, b).first, 1e-15);
-}
-
-int LineOf(const std::string& text, const std::string& part) {
-  const size_t pos = text.find(part);
-  EXPECT_NE(pos, std::string::npos) << part;
-  return 1 + static_cast<int>(std::count(text.begin(), text.begin() + pos, '\n'));
-}
-
-std::string Replace(std::string text, const std::string& from, const std::string& to) {
-  const size_t pos = text.find(from);
-  EXPECT_NE(pos, std::string::npos) << from;
-  return text.replace(pos, from.size(), to);
 }
 
 TEST(AslDataset, RoundTrip) {

@@ -14,8 +14,10 @@ namespace dualspec::io {
 namespace {
 
 using testing::ErrorMessage;
+using testing::LineOf;
 using testing::ListDir;
 using testing::ReadText;
+using testing::Replace;
 using testing::WriteText;
 
 // A camchain in Kalibr's own layout and key order (alphabetical, as PyYAML dumps it), with the
@@ -42,18 +44,6 @@ cam1:
   resolution: [640, 512]
   rostopic: /cam1/image_raw
 )";
-
-int LineOf(const std::string& text, const std::string& part) {
-  const size_t pos = text.find(part);
-  EXPECT_NE(pos, std::string::npos) << part;
-  return 1 + static_cast<int>(std::count(text.begin(), text.begin() + pos, '\n'));
-}
-
-std::string Replace(std::string text, const std::string& from, const std::string& to) {
-  const size_t pos = text.find(from);
-  EXPECT_NE(pos, std::string::npos) << from;
-  return text.replace(pos, from.size(), to);
-}
 
 CameraIntrinsics MakeCamera(CameraModelType model, int n_distortion, std::mt19937* rng) {
   std::uniform_real_distribution<double> u(-1.0, 1.0);

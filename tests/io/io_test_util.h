@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -51,6 +52,20 @@ std::string ErrorMessage(F&& f) {
   }
   ADD_FAILURE() << "no exception thrown";
   return "";
+}
+
+/// The 1-based line of `text` on which `part` first appears.
+inline int LineOf(const std::string& text, const std::string& part) {
+  const size_t pos = text.find(part);
+  EXPECT_NE(pos, std::string::npos) << part;
+  return 1 + static_cast<int>(std::count(text.begin(), text.begin() + pos, '\n'));
+}
+
+/// `text` with the first `from` replaced by `to`.
+inline std::string Replace(std::string text, const std::string& from, const std::string& to) {
+  const size_t pos = text.find(from);
+  EXPECT_NE(pos, std::string::npos) << from;
+  return text.replace(pos, from.size(), to);
 }
 
 }  // namespace dualspec::io::testing
