@@ -103,7 +103,9 @@ int Run() {
   WriteImuNoiseOutputs(outputs.dir(), imu_file, analysis);
   const std::string plot_skipped =
       Plot(outputs.dir() / "allan.csv", outputs.dir() / "allan.png", analysis);
-  const bool earlier_plot_removed = !plot_skipped.empty() && fs::exists(out / "allan.png", ec);
+  // OutputSet removes a regular file of that name, not a link or folder.
+  const bool earlier_plot_removed =
+      !plot_skipped.empty() && fs::is_regular_file(fs::symlink_status(out / "allan.png", ec));
   outputs.Commit();
 
   const ImuNoiseParams kalibr = analysis.KalibrFigures();

@@ -35,9 +35,12 @@ namespace dualspec::calib {
 namespace {
 
 constexpr int kNumCameras = 2;
-// A thermal residual RMS above both of these (px; times the visible one) is warned about.
+// A median thermal view RMS above both of these (px; times the visible one) is warned about.
 constexpr double kThermalMisfitFloorPx = 1.0;
-constexpr double kThermalMisfitRatio = 10.0;
+constexpr double kThermalMisfitRatio = 5.0;
+// The thermal views are judged on their own (median fit, misfit warning) from this many: with
+// fewer, one bad view would be the median.
+constexpr int kMinThermalViewsJudged = 3;
 const char* const kCameraNames[kNumCameras] = {"camera 0 (visible)", "camera 1 (thermal)"};
 
 using Block = std::array<double, kPoseBlockSize>;
@@ -705,6 +708,8 @@ class HandEyeProblem {
     fit.median_view_rms_px = all.empty() ? kInf : Median(all);
     for (int c = 0; c < kNumCameras; ++c)
       fit.median_camera_view_rms_px[c] = by_camera[c].empty() ? 0.0 : Median(by_camera[c]);
+    fit.num_camera_views = {static_cast<int>(by_camera[0].size()),
+                            static_cast<int>(by_camera[1].size())};
     fit.median_robot_correction_deg = Median(rotation_deg);
     fit.median_robot_correction_mm = Median(translation_mm);
     return fit;
@@ -718,8 +723,9 @@ class HandEyeProblem {
     const int thermal_views = static_cast<int>(std::count_if(
         views_.begin(), views_.end(), [](const ViewState& v) { return v.camera == 1; }));
     const HandEyeFit fit = MeasureFit();
-    const bool thermal_fits =
-        !thermal_in_problem_ || fit.median_camera_view_rms_px[1] <= options_.max_median_view_rms_px;
+    const bool thermal_fits = !thermal_in_problem_ ||
+                              fit.num_camera_views[1] < kMinThermalViewsJudged ||
+                              fit.median_camera_view_rms_px[1] <= options_.max_median_view_rms_px;
     if (fit.Fits(options_) && thermal_fits) {
       if (thermal_views > 0 && !thermal_in_problem_) {
         // Not one thermal corner lands in the thermal image through T_C1_C0: without this check
@@ -752,12 +758,16 @@ class HandEyeProblem {
       }
       if (visible_fits) {
         throw HandEyeFitError(
-            "the thermal views do not fit: the median thermal view is off by " +
+            "the thermal views do not fit: the median view is off by " +
+            io::FormatFixed(fit.median_view_rms_px, 2) + " px with them (the median thermal view " +
             io::FormatFixed(fit.median_camera_view_rms_px[1], 2) +
-            " px with them, while the visible views alone fit. The camchain's T_C1_C0 or "
-            "thermal intrinsics do not match this rig: recalibrate the pair, or refine T_C1_C0 "
-            "here with --handeye_refine_extrinsic (or leave the thermal views out with "
-            "--handeye_thermal=false). (--handeye_max_rms_px 0 writes the solution anyway.)");
+            " px), while the visible views alone fit. The camchain's T_C1_C0 or thermal "
+            "intrinsics do not match this rig: recalibrate the pair" +
+            std::string(options_.refine_extrinsic
+                            ? ""
+                            : ", or refine T_C1_C0 here with --handeye_refine_extrinsic") +
+            " (or leave the thermal views out with --handeye_thermal=false). "
+            "(--handeye_max_rms_px 0 writes the solution anyway.)");
       }
     }
     throw HandEyeFitError(ExplainHandEyeMisfit(input_, options_, fit));
@@ -1019,18 +1029,42 @@ class HandEyeProblem {
           " had not settled (to 2%) after " + std::to_string(noise_unsettled_rounds_) +
           " rounds: the sigmas are those of the last round; few poses, or robot sigmas far off, "
           "can cause it");
-    // The thermal views fit within the check's limit but far worse than the visible ones: the
-    // held T_C1_C0 or thermal intrinsics are off, and T_H_C1's sigma, which takes them as given
-    // (or as the camchain's sigmas say), does not show it. Real pairs fit within a few times.
+    // The thermal views fit within the check's limit but far worse than the visible ones (median
+    // views: one bad view is the robust loss's business): the held T_C1_C0 or thermal intrinsics
+    // are off, and T_H_C1's sigma, which takes them as given (or as the camchain's sigmas say),
+    // does not show it. Real pairs fit within a few times.
+    const HandEyeFit fit = MeasureFit();
     if (thermal_in_problem_ && !options_.refine_extrinsic &&
-        result_.rms_px[1] >
-            std::max(kThermalMisfitFloorPx, kThermalMisfitRatio * result_.rms_px[0]))
+        fit.num_camera_views[1] >= kMinThermalViewsJudged &&
+        fit.median_camera_view_rms_px[1] >
+            std::max(kThermalMisfitFloorPx, kThermalMisfitRatio * fit.median_camera_view_rms_px[0]))
       result_.warnings.push_back(
-          "the thermal views fit to " + io::FormatFixed(result_.rms_px[1], 2) +
-          " px RMS, the visible ones to " + io::FormatFixed(result_.rms_px[0], 2) +
+          "the thermal views fit to " + io::FormatFixed(fit.median_camera_view_rms_px[1], 2) +
+          " px (median view), the visible ones to " +
+          io::FormatFixed(fit.median_camera_view_rms_px[0], 2) +
           " px: the camchain's T_C1_C0 or thermal intrinsics do not match this rig well, and "
           "T_H_C1 and its sigma inherit that. Recalibrate the pair, or refine T_C1_C0 here with "
           "--handeye_refine_extrinsic");
+    // The fit check off (--handeye_max_rms_px 0): written anyway, but not without saying so.
+    HandEyeOptions default_limits = options_;
+    default_limits.max_median_view_rms_px = HandEyeOptions{}.max_median_view_rms_px;
+    if (!(options_.max_median_view_rms_px > 0) && !fit.Fits(default_limits))
+      result_.warnings.push_back(
+          "the solution does not fit the images (median view off by " +
+          io::FormatFixed(fit.median_view_rms_px, 2) + " px, robot corrections " +
+          io::FormatFixed(fit.median_robot_correction_deg, 2) + " deg / " +
+          io::FormatFixed(fit.median_robot_correction_mm, 1) +
+          " mm at the median): the default check would have refused it; --handeye_max_rms_px 0 "
+          "wrote it anyway");
+    // Thermal views none of which entered the solve (only with the fit check off: it refuses
+    // that): T_H_C1 is X T_C1_C0^-1 of a T_C1_C0 the images did not confirm.
+    const int thermal_views = static_cast<int>(std::count_if(
+        views_.begin(), views_.end(), [](const ViewState& v) { return v.camera == 1; }));
+    if (thermal_views > 0 && !thermal_in_problem_)
+      result_.warnings.push_back(
+          "none of the " + std::to_string(thermal_views) +
+          " thermal views' corners projects through the camchain's T_C1_C0: the thermal views "
+          "are left out, and T_H_C1 is X T_C1_C0^-1 of a T_C1_C0 they do not confirm");
     // Held sigmas the robot does not meet: its error goes into the camera chain and the
     // covariance, scaled by the pixels' noise alone, is too small. sqrt(chi2/dof) stays below
     // 2.4 at 99.9% from 3 dof up, so 3 is a misfit, not chance.

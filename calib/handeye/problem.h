@@ -143,6 +143,7 @@ struct HandEyeFit {
   double median_view_rms_px = 0.0;
   /// The same over each camera's views alone (0 for a camera without views in the solve).
   std::array<double, 2> median_camera_view_rms_px = {0.0, 0.0};
+  std::array<int, 2> num_camera_views = {0, 0};  ///< views of each camera in the solve
   double median_robot_correction_deg = 0.0;
   double median_robot_correction_mm = 0.0;
   /// Views within max_median_view_rms_px, and robot corrections within the limits below.

@@ -144,8 +144,8 @@ TEST(HandEyeFitCheck, AThermalCameraThatSeesNothingThroughTSC1C0IsRefused) {
 }
 
 TEST(HandEyeFitCheck, AThermalFitFarWorseThanTheVisibleOneIsWarnedAbout) {
-  // T_C1_C0 1 cm off: within the 5 px limit, but the thermal residuals are tens of times the
-  // visible ones, and T_H_C1 is off by about that centimetre.
+  // T_C1_C0 1 cm off: within the 5 px limit, but the thermal views fit ten times worse than the
+  // visible ones (0.2 px corners here), and T_H_C1 is off by about that centimetre.
   const HandEyeInput good = GoodInput(HandEyeSetup::kEyeInHand, 160);
   const auto thermal_warning = [](const HandEyeResult& r) {
     return std::any_of(r.warnings.begin(), r.warnings.end(), [](const std::string& w) {
@@ -159,6 +159,63 @@ TEST(HandEyeFitCheck, AThermalFitFarWorseThanTheVisibleOneIsWarnedAbout) {
   const HandEyeResult r = SolveHandEye(input, {});
   EXPECT_GT(r.rms_px[1], 10.0 * r.rms_px[0]);
   EXPECT_TRUE(thermal_warning(r));
+}
+
+// The thermal view of one stem replaced by another stem's (a misnamed file): the robust loss's
+// business, not the camchain's.
+void ReplaceThermalView(HandEyeInput* input, int victim, int donor) {
+  std::vector<HandEyeView*> thermal;
+  for (HandEyeView& v : input->views)
+    if (v.camera == 1) thermal.push_back(&v);
+  ASSERT_GT(static_cast<int>(thermal.size()), std::max(victim, donor));
+  thermal[victim]->pixels = thermal[donor]->pixels;
+  thermal[victim]->points_K = thermal[donor]->points_K;
+}
+
+TEST(HandEyeFitCheck, OneBadThermalViewBlamesNeitherTheCamchainNorTheSolve) {
+  const HandEyeInput good = GoodInput(HandEyeSetup::kEyeInHand, 160);
+  const auto blames_camchain = [](const HandEyeResult& r) {
+    return std::any_of(r.warnings.begin(), r.warnings.end(), [](const std::string& w) {
+      return w.find("T_C1_C0 or thermal intrinsics") != std::string::npos;
+    });
+  };
+  HandEyeInput input = good;
+  ReplaceThermalView(&input, 1, 7);
+  EXPECT_EQ(FitErrorOf(input), "");
+  EXPECT_FALSE(blames_camchain(SolveHandEye(input, {})));
+  // Two thermal views, one of them bad: too few to judge the thermal camera on its own.
+  HandEyeInput two = good;
+  int kept = 0;
+  two.views.erase(
+      std::remove_if(two.views.begin(), two.views.end(),
+                     [&kept](const HandEyeView& v) { return v.camera == 1 && ++kept > 2; }),
+      two.views.end());
+  ReplaceThermalView(&two, 1, 0);
+  EXPECT_EQ(FitErrorOf(two), "");
+}
+
+TEST(HandEyeFitCheck, WithTheCheckOffAWrongTC1C0IsStillWarnedAbout) {
+  // --handeye_max_rms_px 0 writes the solution, but says what is wrong with it: turned by half a
+  // turn no thermal corner projects; in millimetres they do, and the solve fits nothing.
+  const HandEyeInput good = GoodInput(HandEyeSetup::kEyeInHand, 160);
+  const SE3d& T = good.rig.T_Ci_C0[1];
+  HandEyeOptions off;
+  off.max_median_view_rms_px = 0.0;
+  const auto warned = [](const HandEyeResult& r, const std::string& what) {
+    return std::any_of(r.warnings.begin(), r.warnings.end(),
+                       [&what](const std::string& w) { return w.find(what) != std::string::npos; });
+  };
+  HandEyeInput turned = good;
+  turned.rig.T_Ci_C0[1] =
+      SE3d(Eigen::Quaterniond(Eigen::AngleAxisd(kPi, Eigen::Vector3d::UnitY())) * T.rotation(),
+           T.translation());
+  const HandEyeResult r_turned = SolveHandEye(turned, off);
+  EXPECT_FALSE(r_turned.thermal_used);
+  EXPECT_TRUE(warned(r_turned, "none of the 10 thermal views"));
+  HandEyeInput millimetres = good;
+  millimetres.rig.T_Ci_C0[1] = SE3d(T.rotation(), T.translation() * 1000.0);
+  EXPECT_TRUE(warned(SolveHandEye(millimetres, off), "does not fit the images"));
+  EXPECT_FALSE(warned(SolveHandEye(good, off), "does not fit the images"));
 }
 
 TEST(HandEyeFitCheck, LooseRobotSigmasDoNotHideAMisreading) {
