@@ -114,12 +114,6 @@ int Run() {
   output.report = FLAGS_report;
   output.report_script = FLAGS_report_script;
   output.python = FLAGS_python;
-  // Before detection and the solve, which may take minutes, not after.
-  if (const std::string problem = calib::CalibrationReportProblem(output); !problem.empty()) {
-    std::cerr << "dualspec calibrate: error: " << problem << ". Nothing was done.\n";
-    return kExitFailure;
-  }
-
   std::optional<CheckerboardSpec> board;
   if (!FLAGS_board.empty()) board = io::ReadBoard(FLAGS_board);
   const calib::ImageSet set = calib::ListImageSet(FLAGS_images, board);
@@ -129,6 +123,19 @@ int Run() {
   std::cerr << "dualspec calibrate: " << set.NumImages(0) << " visible and " << set.NumImages(1)
             << " thermal images, " << set.NumPairs() << " pairs; board " << set.board.cols << "x"
             << set.board.rows << " (" << board_file.string() << ")\n";
+  // Before detection and the solve, which may take minutes, not after (and after the input
+  // checks: a missing set is the first thing to fix).
+  if (const std::string problem = calib::CalibrationReportProblem(output); !problem.empty()) {
+    std::cerr << "dualspec calibrate: error: " << problem << ". Nothing was done.\n";
+    return kExitFailure;
+  }
+
+  // All or nothing, and an OUT that cannot be written found now, not after the detection; an
+  // optional file of an earlier run (camchain_opencv.yml, report.html) that this one does not
+  // write goes, so that OUT holds one calibration. Any return before Commit() leaves OUT as it was.
+  io::OutputSet outputs(FLAGS_out, {{"", "camchain_opencv\\.yml", "# dualspec calibrate"},
+                                    {"", "report\\.html", "<title>dualspec calibration report"}});
+
   for (int camera = 0; camera < 2; ++camera) {
     const std::vector<std::string> unpaired = set.UnpairedStems(camera);
     if (!unpaired.empty() && set.has_folder[1 - camera]) {
@@ -175,14 +182,8 @@ int Run() {
     return kExitBadInput;
   }
 
-  {
-    // All or nothing; an optional file of an earlier run (camchain_opencv.yml, report.html)
-    // that this one does not write goes, so that OUT holds one calibration.
-    io::OutputSet outputs(FLAGS_out, {{"", "camchain_opencv\\.yml", "# dualspec calibrate"},
-                                      {"", "report\\.html", "<title>dualspec calibration report"}});
-    calib::WriteCalibrationOutputs(result, outputs.dir(), output);
-    outputs.Commit();
-  }
+  calib::WriteCalibrationOutputs(result, outputs.dir(), output);
+  outputs.Commit();
 
   std::cout << calib::SummarizeCalibration(result);
   const std::filesystem::path out = FLAGS_out;

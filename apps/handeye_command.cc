@@ -114,6 +114,10 @@ int Run() {
             << " visible and " << set.NumImages(1) << " thermal images, "
             << input.robot_poses.size() << " robot poses; board " << set.board.cols << "x"
             << set.board.rows << "\n";
+  // All or nothing, and an OUT that cannot be written found now, not after the detection; any
+  // return before Commit() leaves OUT as it was.
+  const std::filesystem::path dir = FLAGS_out;
+  io::OutputSet outputs(dir);
 
   calib::ImageSetDetectionOptions detection;
   detection.num_threads = threads;
@@ -171,8 +175,6 @@ int Run() {
     rows.push_back({p.stem, p.used, p.num_views, p.rms_px, p.robot_correction_deg,
                     p.robot_correction_mm, p.reason});
   }
-  const std::filesystem::path dir = FLAGS_out;
-  io::OutputSet outputs(dir);  // all or nothing
   io::WriteHandEye(outputs.dir() / "handeye.yaml", out);
   io::WriteHandEyePoseReport(outputs.dir() / "handeye_poses.csv", rows);
   outputs.Commit();

@@ -165,6 +165,21 @@ TEST(CalibrateCommandTest, AReportThatCannotBeDrawnFailsBeforeAnyWork) {
   }
 }
 
+TEST(CalibrateCommandTest, AnOutFolderThatCannotBeMadeFailsBeforeAnyWork) {
+  // Found before the detection (minutes on a large set), with the folder named; nothing made.
+  DUALSPEC_REQUIRE_SHARED_DATA("opencv_stereo_9x6");
+  const fs::path scratch = testing::ScratchDir("unwritable_out");
+  const fs::path set = StereoSet(shared_data_dir, scratch / "set", kAllStems);
+  const fs::path out = "/proc/dualspec_calibrate_test_out";  // no folder can be made in /proc
+  const ToolRun run =
+      RunTool("calibrate --images=" + set.string() + " --out=" + out.string() + " --report=false",
+              scratch / "log");
+  EXPECT_NE(run.exit_code, 0) << run.output;
+  EXPECT_NE(run.output.find(out.string()), std::string::npos) << run.output;
+  EXPECT_EQ(run.output.find("detecting"), std::string::npos) << "detection ran:\n" << run.output;
+  EXPECT_FALSE(fs::exists(out));
+}
+
 TEST(CalibrateCommandTest, BadInputFailsWithoutOutput) {
   DUALSPEC_REQUIRE_SHARED_DATA("opencv_stereo_9x6");
   const fs::path scratch = testing::ScratchDir("bad");

@@ -163,6 +163,16 @@ TEST(HandEyeCommand, BadInputWritesNothing) {
   EXPECT_TRUE(fs::exists(dir / "OUT6" / "handeye.yaml"));
 }
 
+TEST(HandEyeCommand, AnOutFolderThatCannotBeMadeFailsBeforeTheDetection) {
+  const fs::path dir = testing::ScratchDir("unwritable_out");
+  const fs::path out = "/proc/dualspec_handeye_test_out";  // no folder can be made in /proc
+  const ToolRun run = RunTool(HandEyeArgs(RenderedSet(), out), dir / "run.log");
+  EXPECT_NE(run.exit_code, 0) << run.output;
+  EXPECT_NE(run.output.find(out.string()), std::string::npos) << run.output;
+  EXPECT_EQ(run.output.find("boards found"), std::string::npos) << "detection ran:\n" << run.output;
+  EXPECT_FALSE(fs::exists(out));
+}
+
 TEST(HandEyeCommand, CamchainCovarianceWidensTheSigmas) {
   // A camchain with calibrate's intrinsics_covariance on cam0 (visible f and c 1 px): the sigmas
   // of T_E_C0 include it and handeye.yaml says so; a malformed covariance is refused.
