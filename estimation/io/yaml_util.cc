@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <limits>
 #include <set>
@@ -32,7 +33,7 @@ std::string KindName(const YAML::Node& node) {
     case YAML::NodeType::Null:
       return "an empty value";
     case YAML::NodeType::Scalar:
-      return "a single value '" + node.Scalar() + "'";
+      return "a single value " + QuotedStart(node.Scalar(), 80);  // a whole CSV file, perhaps
     case YAML::NodeType::Sequence:
       return "a list";
     case YAML::NodeType::Map:
@@ -71,6 +72,21 @@ YamlNode YamlNode::LoadFile(const std::filesystem::path& file) {
 }
 
 YamlNode YamlNode::LoadString(const std::string& text, const std::filesystem::path& file) {
+  // YAML is text: a control byte other than tab and line breaks is a binary or corrupt file
+  // (yaml-cpp would report it on another line, as a bad escape, with the byte in the message).
+  int text_line = 1;
+  for (size_t i = 0; i < text.size(); ++i) {
+    const unsigned char c = static_cast<unsigned char>(text[i]);
+    if (c == '\n') ++text_line;
+    if ((c < 0x20 && c != '\t' && c != '\n' && c != '\r') || c == 0x7f) {
+      char code[8];
+      std::snprintf(code, sizeof(code), "0x%02x", c);
+      throw InputError(
+          file, text_line,
+          std::string("a control character (byte ") + code + "): not a text file, or a corrupt one",
+          "give the YAML file itself (docs/formats.md)");
+    }
+  }
   YAML::Node root;
   try {
     root = YAML::Load(text);

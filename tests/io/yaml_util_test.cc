@@ -96,6 +96,20 @@ TEST(YamlUtil, MisspeltKeysAndTabsAreNamed) {
   EXPECT_CONTAINS(
       ErrorMessage([] { YamlNode::LoadString("imu0:\n\tupdate_rate: 200\n", "t.yaml"); }),
       "is indented with a tab, which YAML forbids");
+  // Not text (a PNG given as a camchain, a NUL in a value): the line of the byte, the byte
+  // escaped; CRLF line ends are text.
+  static const char kNul[] = "type: checkerboard\ncols: 9\0\nrows: 6\n";
+  EXPECT_CONTAINS(
+      ErrorMessage([] { YamlNode::LoadString(std::string(kNul, sizeof(kNul) - 1), "b.yaml"); }),
+      "b.yaml:2: a control character (byte 0x00): not a text file");
+  EXPECT_CONTAINS(ErrorMessage([] { YamlNode::LoadString("\x89PNG\r\n\x1a\n\0\0", "c.yaml"); }),
+                  "c.yaml:2: a control character (byte 0x1a)");
+  EXPECT_NO_THROW(YamlNode::LoadString("a: 1\r\nb: 2\r\n", "crlf.yaml"));
+  // A CSV file given as YAML is one long scalar: quoted by its start only.
+  std::string csv = "#stem,p_x\n";
+  for (int k = 0; k < 200; ++k) csv += "view_" + std::to_string(k) + ",0.5\n";
+  const std::string message = ErrorMessage([&] { YamlNode::LoadString(csv, "r.csv"); });
+  EXPECT_LT(message.size(), 400u) << message;
 }
 
 }  // namespace
