@@ -25,6 +25,8 @@ bool IsKnownSpectrum(const std::string& spectrum) {
 }
 
 constexpr double kMaxDistortionCoefficient = 1e6;
+// A longer baseline (m) between two cameras of the rig is warned about.
+constexpr double kSuspectBaselineM = 1.0;
 
 constexpr char kSupportedModels[] =
     "dualspec supports camera_model pinhole with distortion_model radtan or equidistant "
@@ -212,6 +214,13 @@ Camchain ReadCamchain(const std::filesystem::path& file) {
         node.Fail("a baseline of " + FormatDouble(T_cn_cnm1.translation().stableNorm()) +
                       " m is not a camera rig's (at most 100 m)",
                   "write the translation in metres");
+      // Legal, but a visible + thermal rig's cameras sit centimetres apart: millimetres given
+      // for metres make every later step fail far from here (hand-eye, the simulators).
+      if (T_cn_cnm1.translation().stableNorm() > kSuspectBaselineM)
+        LOG(WARNING) << node.file().string() << ":" << node.line() << ": " << node.key_path()
+                     << ": a baseline of " << FormatDouble(T_cn_cnm1.translation().stableNorm())
+                     << " m; a rig's cameras are usually centimetres apart (a translation in "
+                        "millimetres?)";
       rig.T_Ci_C0.push_back(T_cn_cnm1 * rig.T_Ci_C0.back());
     }
   }

@@ -4,6 +4,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <string>
 #include <tuple>
 
@@ -41,6 +42,26 @@ TEST(ValidateCommandTest, TumFiles) {
     EXPECT_EQ(run.exit_code, 2) << name << "\n" << run.output;
     EXPECT_NE(run.output.find(file + message), std::string::npos) << name << "\n" << run.output;
   }
+}
+
+TEST(ValidateCommandTest, ACamchainWithABaselineInMillimetresIsWarnedAbout) {
+  // Legal (under the 100 m refusal), but no visible + thermal rig: said, with the line.
+  const fs::path dir = testing::ScratchDir("validate_baseline");
+  std::ifstream in(fs::path(DUALSPEC_SOURCE_DIR) / "data" / "demo" / "camchain.yaml");
+  std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::string metres = "-0.0600000]", millimetres = "-60.0000000]";
+  ASSERT_NE(text.find(metres), std::string::npos);
+  const std::string good = (dir / "good.yaml").string(), bad = (dir / "mm.yaml").string();
+  std::ofstream(good) << text;
+  std::ofstream(bad) << text.replace(text.find(metres), metres.size(), millimetres);
+  ToolRun run = RunTool("validate --camchain " + good, dir / "good.log");
+  EXPECT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_EQ(run.output.find("centimetres apart"), std::string::npos) << run.output;
+  run = RunTool("validate --camchain " + bad, dir / "mm.log");
+  EXPECT_EQ(run.exit_code, 0) << run.output;
+  EXPECT_NE(run.output.find(bad + ":9: cam1.T_cn_cnm1: a baseline of 60"), std::string::npos)
+      << run.output;
+  EXPECT_NE(run.output.find("a translation in millimetres?"), std::string::npos) << run.output;
 }
 
 }  // namespace
