@@ -104,8 +104,9 @@ int Run() {
   const std::string plot_skipped =
       Plot(outputs.dir() / "allan.csv", outputs.dir() / "allan.png", analysis);
   // OutputSet removes a regular file of that name, not a link or folder.
-  const bool earlier_plot_removed =
-      !plot_skipped.empty() && fs::is_regular_file(fs::symlink_status(out / "allan.png", ec));
+  const bool earlier_plot_removed = !plot_skipped.empty() &&
+                                    !fs::is_symlink(fs::symlink_status(out, ec)) &&
+                                    fs::is_regular_file(fs::symlink_status(out / "allan.png", ec));
   outputs.Commit();
 
   const ImuNoiseParams kalibr = analysis.KalibrFigures();

@@ -681,6 +681,12 @@ class HandEyeProblem {
     return values[values.size() / 2];
   }
 
+  /// The thermal views' own median fits within `limit` px, or there are too few to judge.
+  bool ThermalViewsFit(const HandEyeFit& fit, double limit) const {
+    return !thermal_in_problem_ || fit.num_camera_views[1] < kMinThermalViewsJudged ||
+           fit.median_camera_view_rms_px[1] <= limit;
+  }
+
   HandEyeFit MeasureFit() const {
     constexpr double kInf = std::numeric_limits<double>::infinity();
     std::vector<double> all, rotation_deg, translation_mm;
@@ -723,9 +729,7 @@ class HandEyeProblem {
     const int thermal_views = static_cast<int>(std::count_if(
         views_.begin(), views_.end(), [](const ViewState& v) { return v.camera == 1; }));
     const HandEyeFit fit = MeasureFit();
-    const bool thermal_fits = !thermal_in_problem_ ||
-                              fit.num_camera_views[1] < kMinThermalViewsJudged ||
-                              fit.median_camera_view_rms_px[1] <= options_.max_median_view_rms_px;
+    const bool thermal_fits = ThermalViewsFit(fit, options_.max_median_view_rms_px);
     if (fit.Fits(options_) && thermal_fits) {
       if (thermal_views > 0 && !thermal_in_problem_) {
         // Not one thermal corner lands in the thermal image through T_C1_C0: without this check
@@ -758,10 +762,13 @@ class HandEyeProblem {
       }
       if (visible_fits) {
         throw HandEyeFitError(
-            "the thermal views do not fit: the median view is off by " +
-            io::FormatFixed(fit.median_view_rms_px, 2) + " px with them (the median thermal view " +
-            io::FormatFixed(fit.median_camera_view_rms_px[1], 2) +
-            " px), while the visible views alone fit. The camchain's T_C1_C0 or thermal "
+            "the thermal views do not fit: the median thermal view is off by " +
+            io::FormatFixed(fit.median_camera_view_rms_px[1], 2) + " px" +
+            (fit.median_view_rms_px > options_.max_median_view_rms_px
+                 ? " (the median of all views " + io::FormatFixed(fit.median_view_rms_px, 2) +
+                       " px)"
+                 : std::string()) +
+            ", while the visible views alone fit. The camchain's T_C1_C0 or thermal "
             "intrinsics do not match this rig: recalibrate the pair" +
             std::string(options_.refine_extrinsic
                             ? ""
@@ -1035,6 +1042,7 @@ class HandEyeProblem {
     // does not show it. Real pairs fit within a few times.
     const HandEyeFit fit = MeasureFit();
     if (thermal_in_problem_ && !options_.refine_extrinsic &&
+        fit.num_camera_views[0] >= kMinThermalViewsJudged &&
         fit.num_camera_views[1] >= kMinThermalViewsJudged &&
         fit.median_camera_view_rms_px[1] >
             std::max(kThermalMisfitFloorPx, kThermalMisfitRatio * fit.median_camera_view_rms_px[0]))
@@ -1048,11 +1056,15 @@ class HandEyeProblem {
     // The fit check off (--handeye_max_rms_px 0): written anyway, but not without saying so.
     HandEyeOptions default_limits = options_;
     default_limits.max_median_view_rms_px = HandEyeOptions{}.max_median_view_rms_px;
-    if (!(options_.max_median_view_rms_px > 0) && !fit.Fits(default_limits))
+    if (!(options_.max_median_view_rms_px > 0) &&
+        !(fit.Fits(default_limits) && ThermalViewsFit(fit, default_limits.max_median_view_rms_px)))
       result_.warnings.push_back(
           "the solution does not fit the images (median view off by " +
-          io::FormatFixed(fit.median_view_rms_px, 2) + " px, robot corrections " +
-          io::FormatFixed(fit.median_robot_correction_deg, 2) + " deg / " +
+          io::FormatFixed(fit.median_view_rms_px, 2) + " px" +
+          (thermal_in_problem_ ? ", median thermal view " +
+                                     io::FormatFixed(fit.median_camera_view_rms_px[1], 2) + " px"
+                               : std::string()) +
+          ", robot corrections " + io::FormatFixed(fit.median_robot_correction_deg, 2) + " deg / " +
           io::FormatFixed(fit.median_robot_correction_mm, 1) +
           " mm at the median): the default check would have refused it; --handeye_max_rms_px 0 "
           "wrote it anyway");

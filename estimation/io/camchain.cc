@@ -218,9 +218,9 @@ Camchain ReadCamchain(const std::filesystem::path& file) {
       // for metres make every later step fail far from here (hand-eye, the simulators).
       if (T_cn_cnm1.translation().stableNorm() > kSuspectBaselineM)
         LOG(WARNING) << node.file().string() << ":" << node.line() << ": " << node.key_path()
-                     << ": a baseline of " << FormatDouble(T_cn_cnm1.translation().stableNorm())
+                     << ": a baseline of " << FormatFixed(T_cn_cnm1.translation().stableNorm(), 3)
                      << " m; a rig's cameras are usually centimetres apart (a translation in "
-                        "millimetres?)";
+                        "millimetres?) — write the translation in metres";
       rig.T_Ci_C0.push_back(T_cn_cnm1 * rig.T_Ci_C0.back());
     }
   }

@@ -121,7 +121,8 @@ bool CleanUpLiveOutputs() {
   return true;  // `cleaning` stays held: nothing may run the clean-up again
 }
 
-constexpr int kTerminatingSignals[] = {SIGINT, SIGTERM, SIGHUP};
+// SIGPIPE too: a run piped into `head` dies of it when the reader goes, staging and all.
+constexpr int kTerminatingSignals[] = {SIGINT, SIGTERM, SIGHUP, SIGPIPE};
 
 // Every terminating signal back to its default first: one still pending kills at once instead of
 // running the handler again.

@@ -33,8 +33,8 @@ class OutputSet {
   /// cannot be made.
   explicit OutputSet(std::filesystem::path out_dir, std::vector<OwnedFiles> owned = {});
   /// Without Commit(): removes the staging folder, and OUT if this object created it and it is
-  /// empty again. The same happens when the process gets SIGINT, SIGTERM or SIGHUP (then it dies
-  /// of the signal); during Commit() the signal waits until every file is in place.
+  /// empty again. The same happens when the process gets SIGINT, SIGTERM, SIGHUP or SIGPIPE (then
+  /// it dies of the signal); during Commit() the signal waits until every file is in place.
   ~OutputSet();
   OutputSet(const OutputSet&) = delete;
   OutputSet& operator=(const OutputSet&) = delete;

@@ -10,6 +10,7 @@
 #include <limits>
 #include <set>
 #include <sstream>
+#include <string_view>
 
 #include "estimation/io/atomic_file.h"
 #include "estimation/io/error.h"
@@ -74,8 +75,16 @@ YamlNode YamlNode::LoadFile(const std::filesystem::path& file) {
 YamlNode YamlNode::LoadString(const std::string& text, const std::filesystem::path& file) {
   // YAML is text: a control byte other than tab and line breaks is a binary or corrupt file
   // (yaml-cpp would report it on another line, as a bad escape, with the byte in the message).
+  // UTF-16 and UTF-32 (Windows "Unicode" saves) have NUL bytes and a byte-order mark; yaml-cpp
+  // decodes them, so they are left to it.
+  const auto starts_with = [&text](std::string_view mark) {
+    return text.size() >= mark.size() && std::string_view(text).substr(0, mark.size()) == mark;
+  };
+  using namespace std::string_view_literals;
+  const bool wide =
+      starts_with("\xFF\xFE"sv) || starts_with("\xFE\xFF"sv) || starts_with("\x00\x00\xFE\xFF"sv);
   int text_line = 1;
-  for (size_t i = 0; i < text.size(); ++i) {
+  for (size_t i = 0; i < text.size() && !wide; ++i) {
     const unsigned char c = static_cast<unsigned char>(text[i]);
     if (c == '\n') ++text_line;
     if ((c < 0x20 && c != '\t' && c != '\n' && c != '\r') || c == 0x7f) {

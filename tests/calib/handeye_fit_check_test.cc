@@ -216,6 +216,18 @@ TEST(HandEyeFitCheck, WithTheCheckOffAWrongTC1C0IsStillWarnedAbout) {
   millimetres.rig.T_Ci_C0[1] = SE3d(T.rotation(), T.translation() * 1000.0);
   EXPECT_TRUE(warned(SolveHandEye(millimetres, off), "does not fit the images"));
   EXPECT_FALSE(warned(SolveHandEye(good, off), "does not fit the images"));
+  // Only the thermal views off (T_C1_C0 3 cm off, 4 thermal views of 14, so the median of all
+  // views is a visible one that fits): still what the default check refuses, so warned.
+  HandEyeInput few = good;
+  few.rig.T_Ci_C0[1] = SE3d(T.rotation(), T.translation() + Eigen::Vector3d(0.03, 0, 0));
+  int kept = 0;
+  few.views.erase(
+      std::remove_if(few.views.begin(), few.views.end(),
+                     [&kept](const HandEyeView& v) { return v.camera == 1 && ++kept > 4; }),
+      few.views.end());
+  EXPECT_NE(FitErrorOf(few).find("the median thermal view is off by"), std::string::npos)
+      << FitErrorOf(few);
+  EXPECT_TRUE(warned(SolveHandEye(few, off), "median thermal view"));
 }
 
 TEST(HandEyeFitCheck, LooseRobotSigmasDoNotHideAMisreading) {

@@ -105,6 +105,10 @@ TEST(YamlUtil, MisspeltKeysAndTabsAreNamed) {
   EXPECT_CONTAINS(ErrorMessage([] { YamlNode::LoadString("\x89PNG\r\n\x1a\n\0\0", "c.yaml"); }),
                   "c.yaml:2: a control character (byte 0x1a)");
   EXPECT_NO_THROW(YamlNode::LoadString("a: 1\r\nb: 2\r\n", "crlf.yaml"));
+  // UTF-16 (a Windows "Unicode" save) has NUL bytes after its byte-order mark: yaml-cpp reads it.
+  std::string utf16 = "\xFF\xFE";
+  for (const char ch : std::string("cols: 9\r\n")) utf16 += std::string(1, ch) + '\0';
+  EXPECT_EQ(YamlNode::LoadString(utf16, "u16.yaml").Get("cols", "").AsInt(), 9);
   // A CSV file given as YAML is one long scalar: quoted by its start only.
   std::string csv = "#stem,p_x\n";
   for (int k = 0; k < 200; ++k) csv += "view_" + std::to_string(k) + ",0.5\n";
