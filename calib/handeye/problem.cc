@@ -681,6 +681,12 @@ class HandEyeProblem {
     return values[values.size() / 2];
   }
 
+  /// Thermal views given to the solve (in it or not: their corners may not project).
+  int NumThermalViews() const {
+    return static_cast<int>(std::count_if(views_.begin(), views_.end(),
+                                          [](const ViewState& v) { return v.camera == 1; }));
+  }
+
   /// The thermal views' own median fits within `limit` px, or there are too few to judge.
   bool ThermalViewsFit(const HandEyeFit& fit, double limit) const {
     return !thermal_in_problem_ || fit.num_camera_views[1] < kMinThermalViewsJudged ||
@@ -726,8 +732,7 @@ class HandEyeProblem {
   /// corrections too: with loose robot sigmas the solver moves the poses instead of the pixels.
   void CheckFit() const {
     if (!(options_.max_median_view_rms_px > 0)) return;
-    const int thermal_views = static_cast<int>(std::count_if(
-        views_.begin(), views_.end(), [](const ViewState& v) { return v.camera == 1; }));
+    const int thermal_views = NumThermalViews();
     const HandEyeFit fit = MeasureFit();
     const bool thermal_fits = ThermalViewsFit(fit, options_.max_median_view_rms_px);
     if (fit.Fits(options_) && thermal_fits) {
@@ -1070,8 +1075,7 @@ class HandEyeProblem {
           "wrote it anyway");
     // Thermal views none of which entered the solve (only with the fit check off: it refuses
     // that): T_H_C1 is X T_C1_C0^-1 of a T_C1_C0 the images did not confirm.
-    const int thermal_views = static_cast<int>(std::count_if(
-        views_.begin(), views_.end(), [](const ViewState& v) { return v.camera == 1; }));
+    const int thermal_views = NumThermalViews();
     if (thermal_views > 0 && !thermal_in_problem_)
       result_.warnings.push_back(
           "none of the " + std::to_string(thermal_views) +

@@ -172,6 +172,15 @@ void ReplaceThermalView(HandEyeInput* input, int victim, int donor) {
   thermal[victim]->points_K = thermal[donor]->points_K;
 }
 
+// Only the first `count` thermal views stay (the visible ones all do).
+void KeepThermalViews(HandEyeInput* input, int count) {
+  int kept = 0;
+  input->views.erase(
+      std::remove_if(input->views.begin(), input->views.end(),
+                     [&](const HandEyeView& v) { return v.camera == 1 && ++kept > count; }),
+      input->views.end());
+}
+
 TEST(HandEyeFitCheck, OneBadThermalViewBlamesNeitherTheCamchainNorTheSolve) {
   const HandEyeInput good = GoodInput(HandEyeSetup::kEyeInHand, 160);
   const auto blames_camchain = [](const HandEyeResult& r) {
@@ -185,11 +194,7 @@ TEST(HandEyeFitCheck, OneBadThermalViewBlamesNeitherTheCamchainNorTheSolve) {
   EXPECT_FALSE(blames_camchain(SolveHandEye(input, {})));
   // Two thermal views, one of them bad: too few to judge the thermal camera on its own.
   HandEyeInput two = good;
-  int kept = 0;
-  two.views.erase(
-      std::remove_if(two.views.begin(), two.views.end(),
-                     [&kept](const HandEyeView& v) { return v.camera == 1 && ++kept > 2; }),
-      two.views.end());
+  KeepThermalViews(&two, 2);
   ReplaceThermalView(&two, 1, 0);
   EXPECT_EQ(FitErrorOf(two), "");
 }
@@ -220,11 +225,7 @@ TEST(HandEyeFitCheck, WithTheCheckOffAWrongTC1C0IsStillWarnedAbout) {
   // views is a visible one that fits): still what the default check refuses, so warned.
   HandEyeInput few = good;
   few.rig.T_Ci_C0[1] = SE3d(T.rotation(), T.translation() + Eigen::Vector3d(0.03, 0, 0));
-  int kept = 0;
-  few.views.erase(
-      std::remove_if(few.views.begin(), few.views.end(),
-                     [&kept](const HandEyeView& v) { return v.camera == 1 && ++kept > 4; }),
-      few.views.end());
+  KeepThermalViews(&few, 4);
   EXPECT_NE(FitErrorOf(few).find("the median thermal view is off by"), std::string::npos)
       << FitErrorOf(few);
   EXPECT_TRUE(warned(SolveHandEye(few, off), "median thermal view"));
